@@ -1,0 +1,41 @@
+"""One error type for bad input, so the CLI can turn it into exit code 2."""
+
+from __future__ import annotations
+
+
+class InputError(ValueError):
+    """Invalid user input: names the field, the value and what is allowed."""
+
+    def __init__(self, field: str, value, allowed: str, hint: str = ""):
+        self.field, self.value, self.allowed = field, value, allowed
+        msg = f"{field} = {value!r} is invalid: {allowed}"
+        if hint:
+            msg += f" ({hint})"
+        super().__init__(msg)
+
+
+def require_positive(field: str, value: float) -> float:
+    """Return value if it is a finite number > 0, else raise InputError."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(field, value, "must be a number > 0") from None
+    if not (v > 0.0) or v != v or v == float("inf"):
+        raise InputError(field, value, "must be a finite number > 0")
+    return v
+
+
+def require_range(field: str, value: float, lo: float, hi: float,
+                  lo_open: bool = False, hi_open: bool = False) -> float:
+    """Return value if lo <= value <= hi (open ends when asked), else raise."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(field, value, f"must be a number in [{lo}, {hi}]") from None
+    ok_lo = v > lo if lo_open else v >= lo
+    ok_hi = v < hi if hi_open else v <= hi
+    if not (ok_lo and ok_hi):
+        lb = "(" if lo_open else "["
+        rb = ")" if hi_open else "]"
+        raise InputError(field, value, f"must lie in {lb}{lo}, {hi}{rb}")
+    return v

@@ -1,0 +1,185 @@
+"""Material library: TOML data files validated into typed models.
+
+Built-in materials live in `materials/data/*.toml`; a user material is any TOML
+file with the same fields (pass its path instead of a name).  Every value is SI
+with its unit in the field name; temperatures are in degrees Celsius.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..errors import InputError
+
+Positive = Annotated[float, Field(gt=0)]
+
+
+class Table(BaseModel):
+    """A property tabulated against temperature (linear interpolation, flat ends)."""
+
+    model_config = ConfigDict(extra="forbid")
+    temperature_C: list[float]
+    value: list[float]
+
+    @model_validator(mode="after")
+    def _check(self):
+        t = np.asarray(self.temperature_C)
+        if len(t) < 1 or len(t) != len(self.value):
+            raise ValueError("temperature_C and value must be non-empty and of equal length")
+        if np.any(np.diff(t) <= 0):
+            raise ValueError(f"temperature_C must be strictly increasing, got {self.temperature_C}")
+        if np.any(np.asarray(self.value) <= 0) and len(self.value):
+            raise ValueError("table values must be > 0")
+        return self
+
+    def __call__(self, T_C):
+        return np.interp(T_C, self.temperature_C, self.value)
+
+
+Property = float | Table
+
+
+def as_table(p: Property) -> tuple[np.ndarray, np.ndarray]:
+    """(temperatures, values) arrays of a scalar or tabulated property."""
+    if isinstance(p, Table):
+        return np.asarray(p.temperature_C, float), np.asarray(p.value, float)
+    return np.array([0.0]), np.array([float(p)])
+
+
+class Solid(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    density_kg_m3: Positive
+    elastic_modulus_Pa: Positive
+    poisson_ratio: float = Field(gt=-1.0, lt=0.5)
+    yield_stress_Pa: Positive
+    thermal_expansion_per_K: Optional[Property] = None
+
+
+class Thermal(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    conductivity_W_mK: Property
+    specific_heat_J_kgK: Property
+    glass_transition_C: float
+    melt_onset_C: float
+    melt_end_C: float
+    decomposition_C: float
+    emissivity: float = Field(ge=0.0, le=1.0)
+    convection_W_m2K: float = Field(ge=0.0)
+
+    @field_validator("conductivity_W_mK", "specific_heat_J_kgK")
+    @classmethod
+    def _positive(cls, v):
+        if isinstance(v, (int, float)) and not v > 0:
+            raise ValueError("must be > 0")
+        return v
+
+    @model_validator(mode="after")
+    def _order(self):
+        if not self.melt_onset_C < self.melt_end_C < self.decomposition_C:
+            raise ValueError("need melt_onset_C < melt_end_C < decomposition_C, got "
+                             f"{self.melt_onset_C}, {self.melt_end_C}, {self.decomposition_C}")
+        return self
+
+
+class Powder(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    tap_density_kg_m3: Positive
+    preheat_C: float
+    d10_um: Optional[Positive] = None
+    d50_um: Optional[Positive] = None
+    d90_um: Optional[Positive] = None
+
+
+class Optics(BaseModel):
+    """Laser absorption of the powder bed (METHOD 3.2): calibrated, not published."""
+
+    model_config = ConfigDict(extra="forbid")
+    attenuation_per_m: Positive
+    absorptivity: float = Field(gt=0.0, le=2.0)
+    calibration_note: str = ""
+
+
+class Material(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    key: str
+    name: str
+    description: str = ""
+    solid: Solid
+    thermal: Thermal
+    powder: Powder
+    optics: Optional[Optics] = None
+    dem: Optional[dict[str, Any]] = None   # DEM species / pair data, parsed by pbfwindow.dem
+
+    @model_validator(mode="after")
+    def _powder(self):
+        if self.powder.tap_density_kg_m3 >= self.solid.density_kg_m3:
+            raise ValueError("powder.tap_density_kg_m3 must be below solid.density_kg_m3 "
+                             f"({self.powder.tap_density_kg_m3} >= {self.solid.density_kg_m3})")
+        return self
+
+    @property
+    def porosity(self) -> float:
+        """Powder porosity from the tap density: 1 - rho_tap / rho_solid."""
+        return 1.0 - self.powder.tap_density_kg_m3 / self.solid.density_kg_m3
+
+    @property
+    def ssr_C(self) -> tuple[float, float]:
+        """Stable sintering region: melt end .. decomposition onset (METHOD 1.3)."""
+        return (self.thermal.melt_end_C, self.thermal.decomposition_C)
+
+    def with_optics(self, attenuation_per_m: float, absorptivity: float, note: str = "") -> "Material":
+        return self.model_copy(update={"optics": Optics(attenuation_per_m=attenuation_per_m,
+                                                          absorptivity=absorptivity,
+                                                          calibration_note=note)})
+
+    def with_porosity(self, porosity: float) -> "Material":
+        """Same material with the powder porosity set (e.g. measured by the DEM layer)."""
+        if not 0.0 <= porosity < 1.0:
+            raise InputError("porosity", porosity, "must lie in [0, 1)")
+        rho = (1.0 - porosity) * self.solid.density_kg_m3
+        return self.model_copy(update={"powder": self.powder.model_copy(update={"tap_density_kg_m3": rho})})
+
+
+def _data_dir():
+    return resources.files(__package__) / "data"
+
+
+def list_materials() -> list[str]:
+    """Keys of the built-in materials."""
+    return sorted(p.name[:-5] for p in _data_dir().iterdir() if p.name.endswith(".toml"))
+
+
+def _parse(text: str, source: str) -> Material:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("material file", source, f"is not valid TOML ({exc})") from None
+    try:
+        return Material.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        raise InputError(f"material {source}: {loc}", err.get("input"), err["msg"]) from None
+
+
+@lru_cache(maxsize=64)
+def _load_builtin(key: str) -> Material:
+    return _parse((_data_dir() / f"{key}.toml").read_text(encoding="utf-8"), key)
+
+
+def load_material(name_or_path: str | Path) -> Material:
+    """A built-in material by key (e.g. 'peek') or a user TOML file by path."""
+    s = str(name_or_path)
+    if s.lower() in list_materials():
+        return _load_builtin(s.lower())
+    p = Path(s)
+    if p.suffix == ".toml" and p.is_file():
+        return _parse(p.read_text(encoding="utf-8"), str(p))
+    raise InputError("material", s, f"must be one of {list_materials()} or a path to a .toml file")

@@ -1,0 +1,106 @@
+"""The particle state shared by the DEM engine, LAMMPS backend and layer analysis.
+
+One sphere per row.  Clumps (carbon fibres) are several rows with the same
+`clump_id`; free spheres have clump_id = -1.  `density_kg_m3` is the effective
+density of each sphere such that sum(4/3 pi r^3 rho) over a clump equals the
+clump's mass (overlaps removed), so a box integral of sphere volume x density
+gives mass without double counting.  Stored as a compressed npz, read back with
+allow_pickle=False.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .io import load_npz, save_npz
+
+STATE_FORMAT = "pbfwindow-particles-1"
+
+
+@dataclass
+class ParticleState:
+    position_m: np.ndarray            # (N, 3) sphere centres
+    radius_m: np.ndarray              # (N,)
+    density_kg_m3: np.ndarray         # (N,) effective density (see module doc)
+    velocity_m_s: np.ndarray | None = None   # (N, 3)
+    clump_id: np.ndarray | None = None        # (N,) int, -1 = free sphere
+    species: np.ndarray | None = None         # (N,) int index into species_names
+    species_names: tuple[str, ...] = ("peek",)
+    fixed: np.ndarray | None = None           # (N,) bool: base particles held fixed
+    box_m: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # x0, x1, y0, y1 (y periodic)
+    substrate_z_m: float = 0.0
+    base_top_m: float = 0.0           # top of the base the layer was spread onto
+    layer_thickness_m: float = 0.0    # roller gap above base_top_m
+    time_s: float = 0.0
+    complete: bool = True             # False for checkpoints / partial dumps
+    meta: dict = field(default_factory=dict)  # flat str -> float/str extras
+
+    def __post_init__(self):
+        n = len(self.radius_m)
+        self.position_m = np.ascontiguousarray(self.position_m, dtype=np.float64).reshape(n, 3)
+        self.radius_m = np.ascontiguousarray(self.radius_m, dtype=np.float64)
+        self.density_kg_m3 = np.broadcast_to(np.asarray(self.density_kg_m3, dtype=np.float64), (n,)).copy()
+        if self.velocity_m_s is None:
+            self.velocity_m_s = np.zeros((n, 3))
+        if self.clump_id is None:
+            self.clump_id = -np.ones(n, dtype=np.int64)
+        if self.species is None:
+            self.species = np.zeros(n, dtype=np.int64)
+        if self.fixed is None:
+            self.fixed = np.zeros(n, dtype=bool)
+        self.species_names = tuple(str(s) for s in self.species_names)
+        if np.any(~np.isfinite(self.position_m)) or np.any(~(self.radius_m > 0)):
+            raise InputError("particle state", "positions/radii", "must be finite with radius > 0")
+
+    @property
+    def n(self) -> int:
+        return len(self.radius_m)
+
+    @property
+    def mass_kg(self) -> np.ndarray:
+        return 4.0 / 3.0 * np.pi * self.radius_m**3 * self.density_kg_m3
+
+    def save(self, path) -> Path:
+        meta_keys = np.array(sorted(self.meta), dtype="U64")
+        meta_vals = np.array([str(self.meta[k]) for k in sorted(self.meta)], dtype="U256")
+        return save_npz(
+            path,
+            format=np.array(STATE_FORMAT),
+            position_m=self.position_m, radius_m=self.radius_m,
+            density_kg_m3=self.density_kg_m3, velocity_m_s=self.velocity_m_s,
+            clump_id=self.clump_id, species=self.species,
+            species_names=np.array(self.species_names, dtype="U64"),
+            fixed=self.fixed, box_m=np.array(self.box_m, dtype=np.float64),
+            substrate_z_m=np.array(self.substrate_z_m), base_top_m=np.array(self.base_top_m),
+            layer_thickness_m=np.array(self.layer_thickness_m), time_s=np.array(self.time_s),
+            complete=np.array(self.complete), meta_keys=meta_keys, meta_values=meta_vals,
+        )
+
+    @classmethod
+    def load(cls, path, require_complete: bool = True) -> "ParticleState":
+        z = load_npz(path, "particle state file")
+        if str(z.get("format", "")) != STATE_FORMAT:
+            raise InputError("particle state file", str(path),
+                             f"is not a {STATE_FORMAT} file (format={z.get('format')!r})")
+        try:
+            st = cls(
+                position_m=z["position_m"], radius_m=z["radius_m"],
+                density_kg_m3=z["density_kg_m3"], velocity_m_s=z["velocity_m_s"],
+                clump_id=z["clump_id"], species=z["species"],
+                species_names=tuple(z["species_names"].tolist()), fixed=z["fixed"],
+                box_m=tuple(float(v) for v in z["box_m"]),
+                substrate_z_m=float(z["substrate_z_m"]), base_top_m=float(z["base_top_m"]),
+                layer_thickness_m=float(z["layer_thickness_m"]), time_s=float(z["time_s"]),
+                complete=bool(z["complete"]),
+                meta=dict(zip(z["meta_keys"].tolist(), z["meta_values"].tolist())),
+            )
+        except KeyError as exc:
+            raise InputError("particle state file", str(path), f"lacks array {exc}") from None
+        if require_complete and not st.complete:
+            raise InputError("particle state file", str(path),
+                             "is a partial state (checkpoint or unfinished run), not a finished layer")
+        return st
