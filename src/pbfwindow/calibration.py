@@ -35,7 +35,8 @@ def read_reference(path) -> list[dict]:
 
 def calibrate(reference: list[dict], material: Material | str = "peek", *, fit_absorptivity: bool = False,
               settings: SinterSettings | None = None, beta0_per_m: float = 8000.0,
-              absorptivity0: float = 1.0) -> dict:
+              absorptivity0: float = 1.0, xtol: float = 1e-6) -> dict:
+    """Fit beta (and A) to reference rows; xtol is the relative tolerance on the parameters."""
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinterSettings()
     preheat = material.powder.preheat_C if s.preheat_C is None else s.preheat_C
@@ -66,7 +67,7 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *, fit_a
         return np.asarray(res)
 
     x0 = [np.log(beta0_per_m)] + ([np.log(absorptivity0)] if fit_absorptivity else [])
-    sol = least_squares(residuals, x0, x_scale=1.0, diff_step=1e-3, xtol=1e-6, ftol=1e-8)
+    sol = least_squares(residuals, x0, x_scale=1.0, diff_step=1e-3, xtol=xtol, ftol=1e-3 * xtol ** 2)
     beta, A, out = model(sol.x)
     rows = []
     for r, (w, d, T, haz) in zip(reference, out):

@@ -11,7 +11,11 @@ class InputError(ValueError):
         msg = f"{field} = {value!r} is invalid: {allowed}"
         if hint:
             msg += f" ({hint})"
+        self.hint = hint
         super().__init__(msg)
+
+    def __reduce__(self):  # picklable, so that it crosses Dask workers intact
+        return (InputError, (self.field, self.value, self.allowed, self.hint))
 
 
 def require_positive(field: str, value: float) -> float:

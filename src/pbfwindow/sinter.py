@@ -139,7 +139,9 @@ def sinter_sweep(material: Material | str, points=None, settings: SinterSettings
     for P, v in pts:
         require_positive("power_W", P)
         require_positive("speed_mm_s", v)
-    beam_of(material, s)  # fail early without optics
+    beam = beam_of(material, s)  # fail early: no optics, a mesh too coarse for the spot
+    build_mesh((0.0, s.track_length_m, 0.0, 0.0), s.mesh, beam.spot_radius_m, s.layer_thickness_m,
+               beam.attenuation_per_m)
     mat = material.model_dump()
     tasks = [{"material": mat, "settings": s.to_dict(), "power_W": float(P), "speed_mm_s": float(v)}
              for P, v in pts]

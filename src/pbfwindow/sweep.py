@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from .errors import InputError
 from .io import read_json, write_json
 
 
@@ -36,9 +37,9 @@ def _run_with_retries(fn, task, retries):
     for _ in range(retries + 1):
         try:
             return fn(task), None
+        except InputError:
+            raise  # bad input is the user's to fix, not a failed point: stop at once
         except Exception as exc:  # a failed point must not kill the sweep
-            if exc.__class__.__name__ == "InputError":
-                return None, str(exc)
             err = f"{type(exc).__name__}: {exc}"
     return None, err
 

@@ -164,8 +164,10 @@ def _parse(text: str, source: str) -> Material:
     try:
         return Material.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(p) for p in err["loc"])
+        errs = exc.errors()
+        # for a property that is a number or a table, the table's complaint is the useful one
+        err = next((e for e in errs if any("Table" in str(p) for p in e["loc"])), errs[0])
+        loc = ".".join(str(p) for p in err["loc"] if "Table" not in str(p) and str(p) != "float")
         raise InputError(f"material {source}: {loc}", err.get("input"), err["msg"]) from None
 
 

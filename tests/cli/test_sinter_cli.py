@@ -1,0 +1,96 @@
+"""The sinter / calibrate / demo commands: outputs, resume, and bad input (exit code 2)."""
+
+import csv
+import json
+
+import pytest
+
+from pbfwindow.cli import main
+
+COARSE = "0.05,0.05,0.05"
+
+
+def _points(tmp_path, rows, name="points.csv"):
+    p = tmp_path / name
+    p.write_text("power_W,speed_mm_s\n" + "".join(f"{a},{b}\n" for a, b in rows))
+    return str(p)
+
+
+def test_sinter_end_to_end(tmp_path, capsys):
+    pts = _points(tmp_path, [(12, 3000), (20, 3000), (25, 2000), (16, 1000), (32, 4000)])
+    out = tmp_path / "out"
+    assert main(["sinter", "--points", pts, "--mesh", COARSE, "--out", str(out), "--quiet"]) == 0
+    rows = list(csv.DictReader(open(out / "melt_pools.csv")))
+    assert list(rows[0])[:7] == ["power_W", "speed_mm_s", "energy_density_J_mm2", "width_mm", "depth_mm",
+                                 "peak_temperature_C", "haz_mm"]
+    e = [float(r["energy_density_J_mm2"]) for r in rows]
+    assert e == sorted(e)
+    w = json.loads((out / "window.json").read_text())
+    for key in ("layer_thickness_mm", "fits", "contour", "interior", "window"):
+        assert key in w
+    assert w["fits"]["depth_mm"]["form"] == "log" and w["fits"]["peak_temperature_C"]["form"] == "linear"
+    lo, hi = w["window"]["energy_density_min_J_mm2"], w["window"]["energy_density_max_J_mm2"]
+    assert lo < w["interior"]["energy_density_J_mm2"] <= hi
+    assert w["contour"]["beam_offset_mm"] == pytest.approx(w["contour"]["melt_width_mm"] / 2)
+    assert (out / "window.png").stat().st_size > 10_000 and (out / "fits.png").is_file()
+    assert "contour" in capsys.readouterr().out
+    # a rerun resumes: every point comes from the store, nothing is recomputed
+    stored = sorted(p.stat().st_mtime_ns for p in (out / "points").iterdir())
+    assert main(["sinter", "--points", pts, "--mesh", COARSE, "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.stat().st_mtime_ns for p in (out / "points").iterdir()) == stored
+
+
+def test_demo_runs(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "contour" in text and "interior" in text and "window.png" in text
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["sinter", "--material", "unobtainium"], "material"),
+    (["sinter", "--layer-thickness-mm", "-0.1"], "layer thickness"),
+    (["sinter", "--layer-thickness-mm", "0"], "layer thickness"),
+    (["sinter", "--mesh", "0.2,0.2,0.2"], "too coarse"),
+    (["sinter", "--mesh", "0,0.03,0.05"], "mesh size"),
+    (["sinter", "--mesh", "fine"], "--mesh"),
+    (["sinter", "--porosity", "1.2"], "porosity"),
+    (["calibrate", "--reference", "/nonexistent.csv"], "not found"),
+])
+def test_bad_input_exit_2(tmp_path, capsys, argv, needle):
+    out = tmp_path / "o"
+    assert main(argv + ["--out", str(out)] + (["--quiet"] if argv[0] == "sinter" else [])) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+    assert not (out / "window.json").exists()
+
+
+def test_bad_points_file(tmp_path, capsys):
+    for rows, needle in [([(0, 3000)], "power_W"), ([(12, -5)], "speed_mm_s")]:
+        pts = _points(tmp_path, rows)
+        assert main(["sinter", "--points", pts, "--out", str(tmp_path / "o"), "--quiet"]) == 2
+        assert needle in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("power,speed\n1,2\n")
+    assert main(["sinter", "--points", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "lacks column" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "melt_pools.csv").exists()
+
+
+def test_window_outside_swept_range(tmp_path, capsys):
+    """Only weak tracks: the layer is never melted through, the window cannot be derived."""
+    pts = _points(tmp_path, [(8, 4000), (8, 3000), (10, 4000), (12, 4000)])
+    out = tmp_path / "o"
+    assert main(["sinter", "--points", pts, "--mesh", COARSE, "--out", str(out), "--quiet"]) == 2
+    assert "swept" in capsys.readouterr().err
+    assert not (out / "window.json").exists()
+
+
+def test_user_material_with_bad_table(tmp_path, capsys):
+    from importlib import resources
+    text = (resources.files("pbfwindow.materials") / "data" / "peek.toml").read_text()
+    text = text.replace("specific_heat_J_kgK = 2180.0",
+                        "specific_heat_J_kgK = { temperature_C = [300.0, 200.0], value = [2000.0, 2100.0] }")
+    user = tmp_path / "my.toml"
+    user.write_text(text)
+    assert main(["sinter", "--material", str(user), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "strictly increasing" in capsys.readouterr().err

@@ -1,0 +1,55 @@
+"""Sweeps: finished points are stored at once; an interrupted sweep resumes; Dask runs them too."""
+
+import pytest
+
+from pbfwindow.sweep import point_key, run_points
+
+
+def square(task):
+    return {"y": task["x"] ** 2}
+
+
+def test_interrupted_sweep_resumes(tmp_path):
+    calls = []
+
+    def flaky(task):
+        if task["x"] == 3 and not calls.count("again"):
+            raise KeyboardInterrupt  # the user stops the sweep half-way
+        calls.append(task["x"])
+        return square(task)
+
+    tasks = [{"x": i} for i in range(6)]
+    with pytest.raises(KeyboardInterrupt):
+        run_points(flaky, tasks, tmp_path, progress=False)
+    assert calls == [0, 1, 2]
+    calls.append("again")
+    out = run_points(flaky, tasks, tmp_path, progress=False)
+    assert out.reused == 3
+    assert calls[4:] == [3, 4, 5]           # finished points were not redone
+    assert [r["y"] for r in out.results] == [i * i for i in range(6)]
+
+
+def test_failed_point_reported_not_fatal(tmp_path):
+    def bad(task):
+        if task["x"] == 1:
+            raise RuntimeError("diverged")
+        return square(task)
+
+    out = run_points(bad, [{"x": i} for i in range(3)], tmp_path, progress=False, retries=1)
+    assert out.results[0] == {"y": 0} and out.results[2] == {"y": 4} and out.results[1] is None
+    assert "diverged" in out.failed[0][1]
+
+
+def test_changed_input_not_reused(tmp_path):
+    run_points(square, [{"x": 2}], tmp_path, progress=False)
+    assert point_key({"x": 2}) != point_key({"x": 2.5})
+    out = run_points(square, [{"x": 2.5}], tmp_path, progress=False)
+    assert out.reused == 0 and out.results[0]["y"] == 6.25
+
+
+def test_dask_local_cluster_two_workers(tmp_path):
+    pytest.importorskip("dask.distributed")
+    out = run_points(square, [{"x": i} for i in range(5)], tmp_path, scheduler="local",
+                     workers=2, progress=False)
+    assert [r["y"] for r in out.results] == [0, 1, 4, 9, 16]
+    assert len(list(tmp_path.glob("*.json"))) == 5
