@@ -1,0 +1,106 @@
+"""report.html: one self-contained page (figures inlined as base64 PNG) of a study."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+from .io import write_text
+
+
+def _img(path, caption):
+    p = Path(path)
+    if not p.is_file():
+        return ""
+    data = base64.b64encode(p.read_bytes()).decode()
+    return (f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(caption)}">'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def _table(rows, cols, fmt=None):
+    fmt = fmt or {}
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+    body = []
+    for r in rows:
+        cells = []
+        for c in cols:
+            v = r.get(c)
+            if isinstance(v, float):
+                v = format(v, fmt.get(c, ".4g"))
+            cells.append(f"<td>{html.escape(str(v))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
+table{border-collapse:collapse;margin:1em 0;font-size:90%}td,th{border:1px solid #bbb;padding:3px 8px}
+th{background:#eee}figure{display:inline-block;margin:0.5em;max-width:48%}img{max-width:100%}
+.note{background:#fff4d6;padding:0.5em 1em;border-left:4px solid #e0a800}pre{background:#f6f6f6;padding:1em;
+overflow:auto;font-size:85%}"""
+
+
+def write_report(study: dict, path) -> Path:
+    sp = study["spreading"]
+    w1 = sp["window"]
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>pbfwindow study: {html.escape(study['material'])}"
+             f"</title><style>{CSS}</style></head><body>",
+             f"<h1>Process window study: {html.escape(study['material'])}</h1>",
+             f"<p>{html.escape(study['software'])}; wall time {study['wall_s']:.0f} s.</p>"]
+    for n in study["notes"]:
+        parts.append(f"<p class='note'>{html.escape(n)}</p>")
+    parts.append("<h2>Result</h2>")
+    summary = [{"quantity": "optimal layer thickness (mm)", "value": study["layer_thickness_mm"]},
+               {"quantity": "spreading speed it was chosen at (m/s)", "value": w1.get("speed_m_s")},
+               {"quantity": "layer packing fraction", "value": study["packing_fraction"]}]
+    for name, s2 in study["sintering"].items():
+        if "window" not in s2:
+            summary.append({"quantity": f"sintering ({name} porosity)", "value": s2.get("error")})
+            continue
+        w = s2["window"]
+        c, i = w["contour"], w["interior"]
+        summary += [
+            {"quantity": f"[{name} porosity {s2['porosity']:.3f}] window E_P (J/mm²)",
+             "value": f"{w['window']['energy_density_min_J_mm2']:.5f} – {w['window']['energy_density_max_J_mm2']:.5f}"},
+            {"quantity": f"[{name}] contour E_P (J/mm²), beam offset (mm)",
+             "value": f"{c['energy_density_J_mm2']:.5f}, {c['beam_offset_mm']:.3f}"},
+            {"quantity": f"[{name}] interior E_P (J/mm²), max hatch (mm)",
+             "value": f"{i['energy_density_J_mm2']:.5f}, {i['max_hatch_mm']:.3f}"},
+            {"quantity": f"[{name}] contour P (W) at v (mm/s)", "value": f"{c.get('power_W')}, {c.get('speed_mm_s')}"},
+            {"quantity": f"[{name}] interior P (W) at v (mm/s)", "value": f"{i.get('power_W')}, {i.get('speed_mm_s')}"},
+        ]
+    parts.append(_table(summary, ["quantity", "value"]))
+    parts.append("<h2>Stage 1: spreading</h2>")
+    if w1.get("reason"):
+        parts.append(f"<p class='note'>{html.escape(str(w1['reason']))}</p>")
+    parts.append("<h3>Acceptance criteria</h3>" + _table(
+        [{"criterion": k, "value": v} for k, v in (w1.get("criteria") or {}).items()], ["criterion", "value"]))
+    cols = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3", "density_sd_g_cm3",
+            "packing_fraction", "surface_sq_um", "bare_fraction", "particles", "wall_s"]
+    parts.append("<h3>Runs</h3>" + _table(sp["rows"], cols))
+    if sp.get("failed"):
+        parts.append("<h3>Failed runs</h3><pre>" + html.escape(json.dumps(sp["failed"], indent=1)) + "</pre>")
+    for key, cap in (("density_vs_speed", "layer density against roller speed"),
+                     ("density_vs_thickness", "layer density against layer thickness")):
+        if key in sp["files"]:
+            parts.append(_img(sp["files"][key], cap))
+    for key, f in sp["files"].items():
+        if key.startswith("window_"):
+            parts.append(_img(f, "spreading window"))
+    parts.append("<h2>Stage 2: sintering</h2>")
+    for name, s2 in study["sintering"].items():
+        parts.append(f"<h3>{html.escape(name)} porosity = {s2['porosity']:.3f}</h3>")
+        if "window" not in s2:
+            parts.append(f"<p class='note'>{html.escape(s2.get('error', ''))}</p>")
+            continue
+        parts.append(_table(s2["rows"], ["power_W", "speed_mm_s", "energy_density_J_mm2", "width_mm", "depth_mm",
+                                         "peak_temperature_C", "haz_mm"]))
+        fits = [{"figure": k, **{kk: v.get(kk) for kk in ("form", "a", "b", "r2")}}
+                for k, v in s2["window"]["fits"].items()]
+        parts.append(_table(fits, ["figure", "form", "a", "b", "r2"]))
+        parts.append(_img(s2["files"].get("window_png", ""), "laser window (scan speed, power)"))
+        parts.append(_img(s2["files"].get("fits_png", ""), "melt pool against energy density"))
+    parts.append("<h2>Every input</h2><pre>" + html.escape(json.dumps(study["case"], indent=2)) + "</pre>")
+    parts.append("</body></html>")
+    return write_text(path, "\n".join(parts))

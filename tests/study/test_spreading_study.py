@@ -1,0 +1,95 @@
+"""The spreading study: design points, seeds, resume after a kill, Dask workers."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pbfwindow.errors import InputError
+from pbfwindow.spreading_study import design_points, run_spreading_study
+
+def test_design_points_follow_method():
+    assert design_points("speed") == [(u, 0.12) for u in (0.1, 0.2, 0.3, 0.4, 0.5)]
+    assert design_points("thickness") == [(0.2, t) for t in (0.10, 0.11, 0.12, 0.13, 0.14, 0.15)]
+    assert len(design_points("grid")) == 30
+    assert len(design_points("both")) == 10   # (0.2, 0.12) is shared
+    with pytest.raises(InputError, match="speed_m_s"):
+        design_points("speed", speeds_m_s=[-0.1])
+    with pytest.raises(InputError, match="--design"):
+        design_points("diagonal")
+
+
+def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loose_criteria):
+    kw = dict(design="thickness", seeds=2, speeds_m_s=[0.4], thicknesses_mm=[0.15, 0.2], case=tiny_case,
+              criteria=loose_criteria, out_dir=tmp_path, scheduler=None, progress=False)
+    res = run_spreading_study(coarse_material, **kw)
+    assert len(res["rows"]) == 4 and not res["failed"]
+    rows = list(csv.DictReader(open(tmp_path / "spreading.csv")))
+    assert list(rows[0]) == ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
+                             "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
+                             "particles", "wall_s"]
+    assert {r["seed"] for r in rows} == {"0", "1"}
+    # different seeds give different layers, the same seed the same one
+    by = {(r["layer_thickness_mm"], r["seed"]): float(r["density_mean_g_cm3"]) for r in rows}
+    assert by[("0.15", "0")] != by[("0.15", "1")]
+    w = json.loads((tmp_path / "spreading_window.json").read_text())
+    assert w["optimal_thickness_mm"] == pytest.approx(0.15) and w["speed_m_s"] == pytest.approx(0.4)
+    assert w["criteria"]["max_bare_fraction"] == 1.0
+    assert (tmp_path / "spreading_density_vs_thickness.png").is_file()
+    again = run_spreading_study(coarse_material, **kw)
+    assert again["reused"] == 4
+    assert [r["density_mean_g_cm3"] for r in again["rows"]] == [r["density_mean_g_cm3"] for r in res["rows"]]
+
+
+def test_no_acceptable_point_is_reported(tmp_path, coarse_material, tiny_case):
+    res = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
+                              thicknesses_mm=[0.15], case=tiny_case, out_dir=tmp_path, scheduler=None,
+                              criteria={"max_bare_fraction": 0.0, "sq_max_fraction_of_d50": 0.01},
+                              progress=False)
+    assert res["window"]["optimal_thickness_mm"] is None
+    assert "fails" in res["window"]["reason"]
+
+
+def test_killed_study_resumes(tmp_path, coarse_material, tiny_case):
+    """SIGKILL the CLI once the first point is stored; the rerun redoes only the rest."""
+    case = tmp_path / "case.toml"
+    case.write_text("".join(f"{k} = {v}\n" for k, v in tiny_case.items()))
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "pbfwindow.cli", "spreading-study", "--material", coarse_material,
+            "--speeds-m-s", "0.4", "--thicknesses-mm", "0.15", "0.2", "0.25", "--seeds", "1",
+            "--case", str(case), "--scheduler", "none", "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list((out / "points").glob("*.json")) if (out / "points").exists() \
+            else time.time() < deadline:
+        time.sleep(0.2)
+        if proc.poll() is not None:
+            break
+    os.kill(proc.pid, signal.SIGKILL) if proc.poll() is None else None
+    proc.wait()
+    done = len(list((out / "points").glob("*.json")))
+    assert 1 <= done <= 3
+    assert not (out / "spreading_window.json").exists() or done == 3
+    subprocess.run(argv, check=True, timeout=600)
+    assert len(list((out / "points").glob("*.json"))) == 3
+    assert len(list(csv.DictReader(open(out / "spreading.csv")))) == 3
+
+
+@pytest.mark.slow
+def test_two_dask_workers(tmp_path, coarse_material, tiny_case, loose_criteria):
+    pytest.importorskip("dask.distributed")
+    res = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
+                              thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria, out_dir=tmp_path,
+                              scheduler="local", workers=2, progress=False)
+    assert len(res["rows"]) == 2 and not res["failed"]
+    local = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
+                                thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria,
+                                out_dir=tmp_path / "inproc", scheduler=None, progress=False)
+    # the same inputs give the same layers whether run on Dask workers or in process
+    assert [r["density_mean_g_cm3"] for r in res["rows"]] == pytest.approx(
+        [r["density_mean_g_cm3"] for r in local["rows"]], rel=1e-9)

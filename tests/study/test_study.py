@@ -1,0 +1,49 @@
+"""The whole method in one command: spreading -> optimal layer -> sintering -> report."""
+
+import json
+
+import pytest
+
+from pbfwindow.cli import main
+from pbfwindow.errors import InputError
+from pbfwindow.study import StudyCase, run_study
+
+
+def _case(coarse_material, tiny_case, criteria, **sinter):
+    return StudyCase.build({
+        "material": coarse_material,
+        "spreading": {"design": "thickness", "seeds": 1, "speeds_m_s": [0.4], "thicknesses_mm": [0.15, 0.2],
+                      "case": tiny_case, "criteria": criteria},
+        "sintering": {"mesh": "0.05,0.05,0.05", "porosity": "both", **sinter},
+    })
+
+
+def test_study_end_to_end(tmp_path, coarse_material, tiny_case, loose_criteria):
+    study = run_study(_case(coarse_material, tiny_case, loose_criteria), tmp_path, scheduler=None, progress=False)
+    assert study["layer_thickness_mm"] == pytest.approx(0.15)
+    pf = study["packing_fraction"]
+    assert 0 < pf < 1
+    assert study["sintering"]["measured"]["porosity"] == pytest.approx(1 - pf)
+    assert study["sintering"]["tap"]["porosity"] == pytest.approx(0.68, abs=0.01)
+    saved = json.loads((tmp_path / "study.json").read_text())
+    assert saved["layer_thickness_mm"] == study["layer_thickness_mm"]
+    html = (tmp_path / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 3 and "Every input" in html and "pbfwindow" in html
+    for name in ("measured", "tap"):
+        s2 = study["sintering"][name]
+        if "window" in s2:     # a looser powder conducts less: its window lies at lower E_P
+            assert s2["window"]["layer_thickness_mm"] == pytest.approx(0.15)
+        else:
+            assert s2["error"] in " ".join(study["notes"])
+
+
+def test_study_cli_bad_case(tmp_path, capsys):
+    bad = tmp_path / "case.toml"
+    bad.write_text("material = 'peek'\n[spreading]\nseeds = 0\n")
+    assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "seeds" in capsys.readouterr().err
+    bad.write_text("material = 'peek'\n[sintering]\nporosity = 'guess'\n")
+    assert main(["study", str(bad), "--out", str(tmp_path / "o")]) == 2
+    with pytest.raises(InputError, match="not valid TOML"):
+        bad.write_text("material = ")
+        StudyCase.from_toml(bad)
