@@ -17,7 +17,7 @@ from ..errors import InputError, require_positive
 
 #: Fine-mesh spacings (dx, dy, dz) in metres.  'reference' is METHOD 3.4's mesh;
 #: 'converged' is fine enough that w, d, T_max change < 0.5 % on refinement
-#: (see benchmarks/bench_sinter.py and tests/thermal/test_convergence.py).
+#: (see benchmarks/bench_sinter.py and tests/thermal/test_mesh_convergence.py).
 MESH_PRESETS = {
     "reference": (30e-6, 30e-6, 50e-6),
     "converged": (30e-6, 30e-6, 10e-6),
