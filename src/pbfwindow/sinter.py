@@ -122,6 +122,9 @@ def _track_task(task: dict) -> dict:
     material = _M.model_validate(task["material"])
     s = SinterSettings(**task["settings"])
     mp, res = simulate_track(material, task["power_W"], task["speed_mm_s"], s)
+    if task.get("vtu_path"):
+        from .thermal.vtk import write_vtu
+        write_vtu(res, task["vtu_path"])
     row = melt_pool_row(task["power_W"], task["speed_mm_s"], mp, 2e3 * s.spot_radius_m)
     row.update({"nodes": res.mesh.n_nodes, "time_steps": res.steps, "wall_s": res.wall_s,
                 "energy_imbalance": res.energy["relative_imbalance"]})
@@ -129,8 +132,12 @@ def _track_task(task: dict) -> dict:
 
 
 def sinter_sweep(material: Material | str, points=None, settings: SinterSettings | None = None,
-                 *, store_dir=None, scheduler: str | None = None, progress: bool = True) -> list[dict]:
-    """Melt pools of a list of (P [W], v [mm/s]) points, ordered by energy density."""
+                 *, store_dir=None, scheduler: str | None = None, progress: bool = True,
+                 vtu_dir=None) -> list[dict]:
+    """Melt pools of a list of (P [W], v [mm/s]) points, ordered by energy density.
+
+    vtu_dir: also write each track's fields there (track_P<P>W_v<v>mm_s.vtu).
+    """
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinterSettings()
     pts = list(points) if points is not None else list(DEFAULT_POINTS)
@@ -145,6 +152,10 @@ def sinter_sweep(material: Material | str, points=None, settings: SinterSettings
     mat = material.model_dump()
     tasks = [{"material": mat, "settings": s.to_dict(), "power_W": float(P), "speed_mm_s": float(v)}
              for P, v in pts]
+    if vtu_dir is not None:
+        from .io import inside
+        for t in tasks:
+            t["vtu_path"] = str(inside(vtu_dir, f"track_P{t['power_W']:g}W_v{t['speed_mm_s']:g}mm_s.vtu"))
     from .sweep import run_points
     out = run_points(_track_task, tasks, store_dir, scheduler=scheduler, progress=progress, desc="tracks")
     if out.failed:
@@ -188,8 +199,9 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     s = settings or SinterSettings()
     lim = dict(DEFAULT_MACHINE, **(machine or {}))
     root = _out(out_dir) if out_dir is not None else None
+    vtu_dir = inside(root, "vtu") if (vtu and root is not None) else None
     rows = sinter_sweep(material, points, s, store_dir=inside(root, "points") if root else None,
-                        scheduler=scheduler, progress=progress)
+                        scheduler=scheduler, progress=progress, vtu_dir=vtu_dir)
     window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
                                     spot_diameter_mm=2e3 * s.spot_radius_m, **lim)
     window["optics"] = {"attenuation_per_m": material.optics.attenuation_per_m,
@@ -200,12 +212,8 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
         cols = MELT_POOL_COLUMNS + ["length_mm", "depth_sd_mm", "width_sd_mm", "nodes", "time_steps", "wall_s"]
         files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), cols,
                                             [[r[c] for c in cols] for r in rows])
-        if vtu:
-            from .thermal.vtk import write_vtu
-            for P, v in (points or DEFAULT_POINTS):
-                _, res = simulate_track(material, P, v, s)
-                write_vtu(res, inside(root, f"vtu/track_P{P:g}W_v{v:g}mm_s.vtu"))
-            files["vtu_dir"] = inside(root, "vtu")
+        if vtu_dir is not None:
+            files["vtu_dir"] = vtu_dir
         files.update(write_window_outputs(rows, window, root, plots=plots))
         files["sinter_json"] = write_json(inside(root, "sinter.json"), {
             "material": material.key, "settings": s.to_dict(), "machine": lim,

@@ -94,3 +94,16 @@ def test_user_material_with_bad_table(tmp_path, capsys):
     user.write_text(text)
     assert main(["sinter", "--material", str(user), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "strictly increasing" in capsys.readouterr().err
+
+
+def test_sinter_writes_vtu(tmp_path):
+    import meshio
+    pts = _points(tmp_path, [(12, 3000), (20, 3000), (25, 2000), (16, 1000)])
+    out = tmp_path / "out"
+    assert main(["sinter", "--points", pts, "--mesh", COARSE, "--vtu", "--out", str(out), "--quiet"]) == 0
+    files = sorted((out / "vtu").glob("*.vtu"))
+    assert len(files) == 4
+    m = meshio.read(files[0])
+    assert {"temperature_C", "peak_temperature_C", "consolidation"} <= set(m.point_data)
+    assert m.points[:, 2].max() == 0.0 and m.points[:, 2].min() < 0  # z up, surface at 0
+    assert m.point_data["peak_temperature_C"].max() > 383.5
