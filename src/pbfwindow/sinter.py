@@ -79,12 +79,9 @@ def beam_of(material: Material, settings: SinterSettings, attenuation_per_m=None
     return Beam(settings.spot_radius_m, float(beta), float(A))
 
 
-def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
-                   settings: SinterSettings | None = None, *, attenuation_per_m=None,
-                   absorptivity=None, props: BedProperties | None = None) -> tuple[MeltPool, ThermalResult]:
-    """One straight track at (P, v): the melt pool and the full thermal result."""
-    material = load_material(material) if isinstance(material, str) else material
-    s = settings or SinterSettings()
+def track_setup(material: Material, power_W: float, speed_mm_s: float, s: SinterSettings, *,
+                attenuation_per_m=None, absorptivity=None, props: BedProperties | None = None):
+    """(props, path, beam, mesh, preheat_C) of one straight track: the inputs of `simulate`."""
     P = require_positive("power_W", power_W)
     v = require_positive("speed_mm_s", speed_mm_s) * 1e-3
     beam = beam_of(material, s, attenuation_per_m, absorptivity)
@@ -92,9 +89,28 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
     path = single_track(P, v, s.track_length_m)
     mesh = build_mesh(path.bbox, s.mesh, beam.spot_radius_m, s.layer_thickness_m, beam.attenuation_per_m)
     preheat = material.powder.preheat_C if s.preheat_C is None else s.preheat_C
+    return props, path, beam, mesh, preheat
+
+
+def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
+                   settings: SinterSettings | None = None, *, attenuation_per_m=None,
+                   absorptivity=None, props: BedProperties | None = None,
+                   snapshot_times_s: tuple[float, ...] = (), dwell_s: float | None = None,
+                   watch_C: float | None = None) -> tuple[MeltPool, ThermalResult]:
+    """One straight track at (P, v): the melt pool and the full thermal result.
+
+    snapshot_times_s: extra times (s) at which the whole field is kept; the run goes on
+    until the last one (bounded by dwell_s, default settings.dwell_s).
+    """
+    material = load_material(material) if isinstance(material, str) else material
+    s = settings or SinterSettings()
+    props, path, beam, mesh, preheat = track_setup(material, power_W, speed_mm_s, s,
+                                                   attenuation_per_m=attenuation_per_m,
+                                                   absorptivity=absorptivity, props=props)
     res = simulate(props, path, beam, mesh, preheat_C=preheat, ambient_C=s.ambient_C,
-                   dT_tol_K=s.dT_tol_K, dwell_max_s=s.dwell_s,
-                   watch_C=s.haz_outer_C, snapshot_times_s=(0.5 * path.end_time_s,))
+                   dT_tol_K=s.dT_tol_K, dwell_max_s=s.dwell_s if dwell_s is None else dwell_s,
+                   watch_C=s.haz_outer_C if watch_C is None else watch_C,
+                   snapshot_times_s=(0.5 * path.end_time_s,) + tuple(snapshot_times_s))
     return melt_pool_metrics(res, outer_C=s.haz_outer_C), res
 
 
@@ -182,9 +198,12 @@ def read_points(path) -> list[tuple[float, float]]:
 
 def run_sinter(material: Material | str = "peek", *, points=None, settings: SinterSettings | None = None,
                out_dir=None, machine: dict | None = None, scheduler: str | None = None,
-               vtu: bool = False, progress: bool = True, plots: bool = True) -> dict:
+               vtu: bool = False, progress: bool = True, plots: bool = True,
+               mechanics: bool = False) -> dict:
     """The sintering stage end to end: sweep -> melt_pools.csv -> window.json + plots.
 
+    mechanics: also the thermal stress and distortion of the contour and interior tracks
+    (pbfwindow.mechanics), stored in window["mechanics"].
     Returns {"rows", "window", "files", "wall_s"}.  Finished tracks are kept in
     out_dir/points/ so a rerun resumes.
     """
@@ -207,6 +226,10 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     window["optics"] = {"attenuation_per_m": material.optics.attenuation_per_m,
                         "absorptivity": material.optics.absorptivity,
                         "porosity": BedProperties.from_material(material, s.porosity).porosity}
+    if mechanics:
+        from .mechanics.coupling import mechanics_for_window
+        window["mechanics"] = mechanics_for_window(material, window, s,
+                                                   out_dir=inside(root, "mechanics") if root else None)
     files = {}
     if root is not None:
         cols = MELT_POOL_COLUMNS + ["length_mm", "depth_sd_mm", "width_sd_mm", "nodes", "time_steps", "wall_s"]

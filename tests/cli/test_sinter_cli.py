@@ -107,3 +107,14 @@ def test_sinter_writes_vtu(tmp_path):
     assert {"temperature_C", "peak_temperature_C", "consolidation"} <= set(m.point_data)
     assert m.points[:, 2].max() == 0.0 and m.points[:, 2].min() < 0  # z up, surface at 0
     assert m.point_data["peak_temperature_C"].max() > 383.5
+
+
+def test_sinter_mechanics(tmp_path):
+    pts = _points(tmp_path, [(12, 3000), (20, 3000), (25, 2000), (16, 1000), (32, 4000)])
+    out = tmp_path / "out"
+    assert main(["sinter", "--points", pts, "--mesh", COARSE, "--mechanics", "--out", str(out), "--quiet"]) == 0
+    w = json.loads((out / "window.json").read_text())
+    for key in ("contour", "interior"):
+        m = w["mechanics"][key]
+        assert 0 < m["max_von_mises_MPa"] < 107 and m["yield_ratio"] == pytest.approx(m["max_von_mises_MPa"] / 107)
+    assert (out / "mechanics" / "contour.vtu").is_file()

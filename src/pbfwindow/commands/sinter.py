@@ -14,6 +14,9 @@ def add_arguments(p):
     add_sinter_options(p)
     p.add_argument("--points", metavar="FILE.csv", help="points to run (columns power_W, speed_mm_s); "
                    "default: the 10 points of the reference study")
+    p.add_argument("--mechanics", action="store_true",
+                   help="also compute thermal stress and distortion of the contour and interior tracks "
+                        "(von Mises vs yield, VTU in OUT/mechanics)")
     p.add_argument("--vtu", action="store_true", help="also write each track's fields as VTU for ParaView")
     p.add_argument("--out", default="sinter-out", metavar="DIR", help="output folder (default sinter-out)")
 
@@ -23,7 +26,11 @@ def run(args) -> int:
     mat, s, machine = sinter_inputs(args)
     points = read_points(args.points) if args.points else None
     res = run_sinter(mat, points=points, settings=s, out_dir=args.out, machine=machine,
-                     scheduler=args.scheduler, vtu=args.vtu, progress=not args.quiet)
+                     scheduler=args.scheduler, vtu=args.vtu, progress=not args.quiet,
+                     mechanics=args.mechanics)
     print(f"{len(res['rows'])} tracks in {res['wall_s']:.1f} s")
     print_window(res["window"], res["files"])
+    for name, m in res["window"].get("mechanics", {}).items():
+        print(f"{name} track after cooling: peak von Mises {m['max_von_mises_MPa']:.3g} MPa "
+              f"({100 * m['yield_ratio']:.2g} % of yield), max distortion {m['max_distortion_um']:.3g} um")
     return 0

@@ -19,7 +19,8 @@ Step control:
 Energy is conserved exactly: nodal enthalpy changes by delivered energy minus
 conduction and top losses; `ThermalResult.energy` reports the balance.
 The run goes on after the scan until no node above `watch_C` still raises its
-peak temperature (the melt pool and HAZ stopped growing) or `dwell_max_s`.
+peak temperature (the melt pool and HAZ stopped growing) and every requested
+snapshot is taken, or until `dwell_max_s`.
 """
 
 from __future__ import annotations
@@ -109,12 +110,12 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
     t_end_max = t_scan + dwell_max
 
     t, steps, rejected, delivered, lost = 0.0, 0, 0, 0.0, 0.0
-    snaps_pending = sorted(snapshot_times_s)
+    snaps_pending = sorted({float(v) for v in snapshot_times_s if v > 0})
     snapshots = {}
     converged = False
     while steps < max_steps:
         if t >= t_scan:
-            if rising_i.sum() == 0 and steps > 0:
+            if rising_i.sum() == 0 and steps > 0 and not snaps_pending:
                 converged = True
                 break
             if t >= t_end_max:
@@ -146,7 +147,7 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
         kernels.commit_pass(T, Tpeak, phi, props.melt_onset_C, props.melt_end_C, watch, rising_i)
         t += dt
         steps += 1
-        if snaps_pending and abs(t - snaps_pending[0]) <= 1e-12 + 1e-9 * t:
+        while snaps_pending and snaps_pending[0] <= t * (1 + 1e-9) + 1e-15:
             snapshots[snaps_pending.pop(0)] = T.copy()
         if progress is not None:
             progress(min(t, t_scan) / t_scan)
