@@ -43,3 +43,11 @@ def require_range(field: str, value: float, lo: float, hi: float,
         rb = ")" if hi_open else "]"
         raise InputError(field, value, f"must lie in {lb}{lo}, {hi}{rb}")
     return v
+
+
+def from_validation(exc, prefix: str = "") -> InputError:
+    """The first error of a pydantic ValidationError as an InputError (field, value, message)."""
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"])
+    field = f"{prefix} {loc}".strip() if prefix else (loc or "input")
+    return InputError(field, err.get("input"), err["msg"])

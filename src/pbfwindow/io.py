@@ -154,6 +154,18 @@ def read_csv(path, required: Sequence[str], what: str = "CSV file") -> list[dict
     return rows
 
 
+def read_toml(path, what: str = "TOML file") -> dict:
+    """A TOML file as a dict; a missing or malformed file is an InputError."""
+    import tomllib
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(what, str(path), "file not found")
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(what, str(path), f"is not valid TOML ({exc})") from None
+
+
 def save_npz(path, **arrays) -> Path:
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:

@@ -10,7 +10,7 @@ depth criteria.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 from .errors import InputError, require_positive
 from .materials import Material, load_material

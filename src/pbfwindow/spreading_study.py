@@ -10,7 +10,6 @@ spreading window (`pbfwindow.spreading_window`).
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 from .errors import InputError, require_range
 

@@ -11,14 +11,13 @@ self-contained report.html.
 from __future__ import annotations
 
 import time
-import tomllib
-from pathlib import Path
 from typing import Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import __version__
-from .errors import InputError
+from .errors import InputError, from_validation
+from .io import read_toml
 
 
 class SpreadingSection(BaseModel):
@@ -61,20 +60,11 @@ class StudyCase(BaseModel):
         try:
             return cls.model_validate(data)
         except ValidationError as exc:
-            err = exc.errors()[0]
-            loc = ".".join(str(p) for p in err["loc"]) or "case"
-            raise InputError(f"study case {loc}", err.get("input"), err["msg"]) from None
+            raise from_validation(exc, "study case") from None
 
     @classmethod
     def from_toml(cls, path) -> "StudyCase":
-        p = Path(path)
-        if not p.is_file():
-            raise InputError("CASE.toml", str(path), "file not found")
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise InputError("CASE.toml", str(path), f"is not valid TOML ({exc})") from None
-        return cls.build(data)
+        return cls.build(read_toml(path, "CASE.toml"))
 
 
 def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "local",

@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from pbfwindow.materials import load_material

@@ -46,7 +46,6 @@ def test_source_energy_independent_of_step():
 
     def energy(n):
         ts = np.linspace(0, path.end_time_s, n + 1)
-        tot = 0.0
         field = np.zeros((len(mesh.x), len(mesh.y)))
         for a, b in zip(ts[:-1], ts[1:]):
             loads, _ = step_loads(path, beam, mesh.x, mesh.y, a, b)

@@ -26,19 +26,8 @@ def add_arguments(p):
 
 
 def case_overrides(args) -> dict:
-    import tomllib
-    from pathlib import Path
-
-    from ..errors import InputError
-    case = {}
-    if args.case:
-        p = Path(args.case)
-        if not p.is_file():
-            raise InputError("--case", args.case, "file not found")
-        try:
-            case = tomllib.loads(p.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError("--case", args.case, f"is not valid TOML ({exc})") from None
+    from ..io import read_toml
+    case = read_toml(args.case, "--case") if args.case else {}
     if args.particles is not None:
         case["particles"] = args.particles
     if args.bed_length_mm is not None:
