@@ -54,6 +54,8 @@ def test_demo_runs(tmp_path, capsys):
     (["sinter", "--mesh", "0,0.03,0.05"], "mesh size"),
     (["sinter", "--mesh", "fine"], "--mesh"),
     (["sinter", "--porosity", "1.2"], "porosity"),
+    (["sinter", "--spot-diameter-mm", "0"], "spot radius"),
+    (["sinter", "--spot-diameter-mm", "-0.6"], "spot radius"),
     (["calibrate", "--reference", "/nonexistent.csv"], "not found"),
 ])
 def test_bad_input_exit_2(tmp_path, capsys, argv, needle):

@@ -10,6 +10,7 @@ def add_material(p, default="peek"):
 
 def add_sinter_options(p):
     p.add_argument("--layer-thickness-mm", type=float, default=0.13, help="layer thickness t (default 0.13)")
+    p.add_argument("--spot-diameter-mm", type=float, default=0.6, help="laser spot diameter (default 0.6)")
     p.add_argument("--mesh", default="reference",
                    help="fine mesh: 'reference' (0.03 x 0.03 x 0.05 mm, METHOD 3.4), 'converged' "
                         "(0.03 x 0.03 x 0.01 mm) or 'dx,dy,dz' in mm (default reference)")
@@ -36,6 +37,7 @@ def sinter_inputs(args):
     if args.calibration:
         mat = apply_calibration(mat, read_json(args.calibration, "--calibration"))
     s = SinterSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh,
+                       spot_radius_m=0.5e-3 * args.spot_diameter_mm,
                        porosity=args.porosity, haz_outer_C=args.haz_outer_C)
     machine = {k: v for k, v in (("power_max_W", args.power_max_W), ("speed_min_mm_s", args.speed_min_mm_s),
                                  ("speed_max_mm_s", args.speed_max_mm_s)) if v is not None}
