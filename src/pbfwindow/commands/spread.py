@@ -48,6 +48,16 @@ def add_arguments(p):
     p.add_argument("--out", default="spread_out", metavar="DIR", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--engine", choices=["builtin", "lammps"], default="builtin",
+                   help="built-in DEM engine (default) or LAMMPS (MPI; `pip install pbfwindow[lammps]` "
+                        "or Debian's lammps)")
+    p.add_argument("--ranks", type=int, default=1, help="LAMMPS: MPI ranks (mpirun -np N)")
+    p.add_argument("--launcher", help="LAMMPS: launcher command instead of mpirun, e.g. 'srun'")
+    p.add_argument("--lammps", metavar="EXE", help="LAMMPS executable (default: $PBFWINDOW_LAMMPS or lmp on PATH)")
+    p.add_argument("--write-only", action="store_true",
+                   help="LAMMPS: only write the deck (for a cluster's batch system)")
+    p.add_argument("--lammps-version", metavar="YYYY-MM-DD",
+                   help="LAMMPS: release date of the cluster's LAMMPS, for --write-only without a local LAMMPS")
 
 
 def case_from_args(args):
@@ -65,6 +75,22 @@ def case_from_args(args):
 def run(args) -> int:
     from ..dem import spread
     case = case_from_args(args)
+    if args.engine == "lammps":
+        from ..lammps.spread import spread_lammps
+        res = spread_lammps(case, args.out, ranks=args.ranks,
+                            launcher=args.launcher,
+                            executable=args.lammps, write_only=args.write_only,
+                            lammps_version=args.lammps_version, progress=not args.no_progress)
+        s = res["summary"]
+        if args.write_only:
+            print(f"LAMMPS deck for {s['spheres']} spheres, {s['steps']} steps of {s['time_step_s']:.3g} s: "
+                  f"{s['deck']}")
+        else:
+            print(f"LAMMPS {s['lammps_version']} on {s['ranks']} rank(s): {s['particles']} particles + "
+                  f"{s['base_particles']} base, {s['steps']} steps, {s['wall_s']:.1f} s wall, "
+                  f"{s['sphere_steps_per_s']:.3g} sphere-steps/s, lost {s['particles_lost']}")
+        print(f"results in {res['out_dir']}")
+        return 0
     res = spread(case, args.out, resume=args.resume, progress=not args.no_progress)
     s = res.summary
     print(f"{s['particles']} particles ({s['spheres']} spheres) + {s['base_particles']} base, "
