@@ -9,12 +9,16 @@ which is the finite-element field itself along element edges, so w and d are
 resolved below the mesh size:
 
 * width w: the largest extent across the track of the melted region, over the depth rows;
-* depth d: the largest depth of the melted region, over the columns;
+* depth d: the largest depth of the melted region, over the columns (from the surface to
+  the bottom of the melted run that starts at the column's first melted node: the top
+  node on a homogeneous bed; below a bare patch of a mapped layer, the powder under it);
 * HAZ: one-sided width of the band between the melt boundary and the outer
   threshold (default melt onset, 351 C): (w_outer - w) / 2;
 * T_max: the peak temperature in the section.
 Values are averaged over the steady sections; their min, max and SD are kept
-(the along-track spread matters on heterogeneous beds).
+(the along-track spread matters on heterogeneous beds), and, given the layer
+thickness t, the shares of the steady track with d < t (lack of fusion) and
+d > 2 t (over-sintering).
 Melt pool length: the extent along the track, on the top surface centreline, of
 material above the melt end at the moment the spot passes mid-track.
 """
@@ -55,7 +59,10 @@ def section_extents(y: np.ndarray, z: np.ndarray, F: np.ndarray, level: float, j
             width = max(width, e[1] - e[0])
     depth = 0.0
     for j in range(F.shape[0]):
-        e = _run_extent(z, F[j, :], level, 0)
+        # from the first melted node of the column: 0 on a homogeneous bed; deeper under a
+        # bare spot of a heterogeneous bed, whose near-empty top cells take no energy
+        top = int(np.argmax(F[j, :] > level))
+        e = _run_extent(z, F[j, :], level, top)
         if e is not None:
             depth = max(depth, e[1])
     return width, depth
@@ -78,14 +85,21 @@ class MeltPool:
     length_truncated: bool
     depth_truncated: bool
     width_truncated: bool
+    lack_of_fusion_fraction: float = float("nan")   # share of steady sections with d < t
+    over_sintering_fraction: float = float("nan")   # share with d > 2 t (NaN: t not given)
 
     def to_dict(self):
         return asdict(self)
 
 
 def melt_pool_metrics(res: ThermalResult, *, segment: int = 0, melt_C: float | None = None,
-                      outer_C: float | None = None, end_margin_m: float = 0.7e-3) -> MeltPool:
-    """Melt pool figures of one straight pass along x of the scan path."""
+                      outer_C: float | None = None, end_margin_m: float = 0.7e-3,
+                      layer_thickness_m: float | None = None) -> MeltPool:
+    """Melt pool figures of one straight pass along x of the scan path.
+
+    layer_thickness_m: also the fractions of the steady track where d < t (lack of
+    fusion) and d > 2 t (over-sintering).
+    """
     seg = res.path.segments[segment]
     if not seg.along_x:
         raise InputError("segment", segment, "melt pool metrics need a pass along x")
@@ -110,6 +124,12 @@ def melt_pool_metrics(res: ThermalResult, *, segment: int = 0, melt_C: float | N
         H.append(0.5 * (wo - w))
         Tm.append(F.max())
     W, D, H, Tm = map(np.asarray, (W, D, H, Tm))
+    lof = ovs = float("nan")
+    if layer_thickness_m is not None:
+        tl = float(layer_thickness_m)
+        if not tl > 0:
+            raise InputError("layer thickness (m)", layer_thickness_m, "must be > 0")
+        lof, ovs = float(np.mean(D < tl)), float(np.mean(D > 2.0 * tl))
     # length at the mid-track snapshot, if recorded
     length, trunc = float("nan"), False
     t_mid = res.path.start_times_s[segment] + 0.5 * seg.duration_s
@@ -130,4 +150,5 @@ def melt_pool_metrics(res: ThermalResult, *, segment: int = 0, melt_C: float | N
                     depth_sd_m=float(D.std()), width_min_m=float(W.min()), width_max_m=float(W.max()),
                     depth_min_m=float(D.min()), depth_max_m=float(D.max()), sections=len(sel),
                     length_truncated=trunc, depth_truncated=bool(D.max() >= z[-1] - 1e-12),
-                    width_truncated=bool(W.max() >= y[-1] - y[0] - 1e-12))
+                    width_truncated=bool(W.max() >= y[-1] - y[0] - 1e-12),
+                    lack_of_fusion_fraction=lof, over_sintering_fraction=ovs)

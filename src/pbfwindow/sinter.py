@@ -96,8 +96,13 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
                    settings: SinterSettings | None = None, *, attenuation_per_m=None,
                    absorptivity=None, props: BedProperties | None = None,
                    snapshot_times_s: tuple[float, ...] = (), dwell_s: float | None = None,
-                   watch_C: float | None = None) -> tuple[MeltPool, ThermalResult]:
+                   watch_C: float | None = None, bed=None, layer_state=None,
+                   smoothing_m: float | None = None) -> tuple[MeltPool, ThermalResult]:
     """One straight track at (P, v): the melt pool and the full thermal result.
+
+    bed: a BedField on this track's mesh (thermal/bed.py); or layer_state: a spread layer's
+    ParticleState (or its .npz path), mapped onto the mesh by pbfwindow.mapping with the
+    smoothing length smoothing_m (default the layer's D50).  Neither: the homogeneous bed.
 
     snapshot_times_s: extra times (s) at which the whole field is kept; the run goes on
     until the last one (bounded by dwell_s, default settings.dwell_s).
@@ -107,11 +112,18 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
     props, path, beam, mesh, preheat = track_setup(material, power_W, speed_mm_s, s,
                                                    attenuation_per_m=attenuation_per_m,
                                                    absorptivity=absorptivity, props=props)
+    if layer_state is not None:
+        if bed is not None:
+            raise InputError("bed", "bed and layer_state", "give one of them, not both")
+        from .mapping import solid_fraction_field
+        from .state import ParticleState
+        st = layer_state if isinstance(layer_state, ParticleState) else ParticleState.load(layer_state)
+        bed = solid_fraction_field(st, mesh, 1.0 - props.porosity, smoothing_m=smoothing_m)
     res = simulate(props, path, beam, mesh, preheat_C=preheat, ambient_C=s.ambient_C,
                    dT_tol_K=s.dT_tol_K, dwell_max_s=s.dwell_s if dwell_s is None else dwell_s,
                    watch_C=s.haz_outer_C if watch_C is None else watch_C,
-                   snapshot_times_s=(0.5 * path.end_time_s,) + tuple(snapshot_times_s))
-    return melt_pool_metrics(res, outer_C=s.haz_outer_C), res
+                   snapshot_times_s=(0.5 * path.end_time_s,) + tuple(snapshot_times_s), bed=bed)
+    return melt_pool_metrics(res, outer_C=s.haz_outer_C, layer_thickness_m=s.layer_thickness_m), res
 
 
 def energy_density_J_mm2(power_W: float, speed_mm_s: float, spot_diameter_mm: float = 0.6) -> float:
@@ -129,7 +141,11 @@ def melt_pool_row(power_W, speed_mm_s, mp: MeltPool, spot_diameter_mm: float) ->
             "width_mm": mp.width_m * 1e3, "depth_mm": mp.depth_m * 1e3,
             "peak_temperature_C": mp.peak_temperature_C, "haz_mm": mp.haz_m * 1e3,
             "length_mm": mp.length_m * 1e3, "depth_sd_mm": mp.depth_sd_m * 1e3,
-            "width_sd_mm": mp.width_sd_m * 1e3}
+            "width_sd_mm": mp.width_sd_m * 1e3,
+            "depth_min_mm": mp.depth_min_m * 1e3, "depth_max_mm": mp.depth_max_m * 1e3,
+            "width_min_mm": mp.width_min_m * 1e3, "width_max_mm": mp.width_max_m * 1e3,
+            "lack_of_fusion_fraction": mp.lack_of_fusion_fraction,
+            "over_sintering_fraction": mp.over_sintering_fraction}
 
 
 def _track_task(task: dict) -> dict:
@@ -137,7 +153,8 @@ def _track_task(task: dict) -> dict:
     from .materials import Material as _M
     material = _M.model_validate(task["material"])
     s = SinterSettings(**task["settings"])
-    mp, res = simulate_track(material, task["power_W"], task["speed_mm_s"], s)
+    mp, res = simulate_track(material, task["power_W"], task["speed_mm_s"], s,
+                             layer_state=task.get("layer_state_path"), smoothing_m=task.get("smoothing_m"))
     if task.get("vtu_path"):
         from .thermal.vtk import write_vtu
         write_vtu(res, task["vtu_path"])
@@ -149,8 +166,11 @@ def _track_task(task: dict) -> dict:
 
 def sinter_sweep(material: Material | str, points=None, settings: SinterSettings | None = None,
                  *, store_dir=None, scheduler: str | None = None, progress: bool = True,
-                 vtu_dir=None) -> list[dict]:
+                 vtu_dir=None, layer_state=None, smoothing_m: float | None = None) -> list[dict]:
     """Melt pools of a list of (P [W], v [mm/s]) points, ordered by energy density.
+
+    layer_state: path of a spread layer's particle state (.npz): every track runs on that
+    layer mapped onto its mesh (the task carries the path, plain data, and maps inside).
 
     vtu_dir: also write each track's fields there (track_P<P>W_v<v>mm_s.vtu).
     """
@@ -168,6 +188,16 @@ def sinter_sweep(material: Material | str, points=None, settings: SinterSettings
     mat = material.model_dump()
     tasks = [{"material": mat, "settings": s.to_dict(), "power_W": float(P), "speed_mm_s": float(v)}
              for P, v in pts]
+    if layer_state is not None:
+        from pathlib import Path
+
+        from .state import ParticleState
+        lp = str(Path(layer_state).resolve())
+        ParticleState.load(lp)  # fail early on a bad file
+        for t in tasks:
+            t["layer_state_path"] = lp
+            if smoothing_m is not None:
+                t["smoothing_m"] = float(require_positive("smoothing (m)", smoothing_m))
     if vtu_dir is not None:
         from .io import inside
         for t in tasks:
@@ -199,28 +229,37 @@ def read_points(path) -> list[tuple[float, float]]:
 def run_sinter(material: Material | str = "peek", *, points=None, settings: SinterSettings | None = None,
                out_dir=None, machine: dict | None = None, scheduler: str | None = None,
                vtu: bool = False, progress: bool = True, plots: bool = True,
-               mechanics: bool = False) -> dict:
+               mechanics: bool = False, layer_state=None, smoothing_m: float | None = None) -> dict:
     """The sintering stage end to end: sweep -> melt_pools.csv -> window.json + plots.
 
     mechanics: also the thermal stress and distortion of the contour and interior tracks
     (pbfwindow.mechanics), stored in window["mechanics"].
+    layer_state: a spread layer's particle state (.npz path): the sweep and the window on
+    that mapped bed; its layer thickness replaces settings.layer_thickness_m.
     Returns {"rows", "window", "files", "wall_s"}.  Finished tracks are kept in
     out_dir/points/ so a rerun resumes.
     """
     import time
 
-    from .io import inside, out_dir as _out, write_csv, write_json
+    from .io import inside, write_csv, write_json
+    from .io import out_dir as _out
     from .window import window_from_melt_pools
     from .window_plots import write_window_outputs
 
     t0 = time.perf_counter()
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinterSettings()
+    if layer_state is not None:
+        from dataclasses import replace
+
+        from .state import ParticleState
+        s = replace(s, layer_thickness_m=ParticleState.load(layer_state).layer_thickness_m)
     lim = dict(DEFAULT_MACHINE, **(machine or {}))
     root = _out(out_dir) if out_dir is not None else None
     vtu_dir = inside(root, "vtu") if (vtu and root is not None) else None
     rows = sinter_sweep(material, points, s, store_dir=inside(root, "points") if root else None,
-                        scheduler=scheduler, progress=progress, vtu_dir=vtu_dir)
+                        scheduler=scheduler, progress=progress, vtu_dir=vtu_dir,
+                        layer_state=layer_state, smoothing_m=smoothing_m)
     window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
                                     spot_diameter_mm=2e3 * s.spot_radius_m, **lim)
     window["optics"] = {"attenuation_per_m": material.optics.attenuation_per_m,
@@ -232,7 +271,9 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
                                                    out_dir=inside(root, "mechanics") if root else None)
     files = {}
     if root is not None:
-        cols = MELT_POOL_COLUMNS + ["length_mm", "depth_sd_mm", "width_sd_mm", "nodes", "time_steps", "wall_s"]
+        cols = MELT_POOL_COLUMNS + ["length_mm", "depth_sd_mm", "width_sd_mm", "depth_min_mm", "depth_max_mm",
+                                    "width_min_mm", "width_max_mm", "lack_of_fusion_fraction",
+                                    "over_sintering_fraction", "nodes", "time_steps", "wall_s"]
         files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), cols,
                                             [[r[c] for c in cols] for r in rows])
         if vtu_dir is not None:
@@ -241,5 +282,6 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
         files["sinter_json"] = write_json(inside(root, "sinter.json"), {
             "material": material.key, "settings": s.to_dict(), "machine": lim,
             "optics": window["optics"], "points": len(rows),
+            "layer_state": str(layer_state) if layer_state is not None else None,
             "wall_s": time.perf_counter() - t0})
     return {"rows": rows, "window": window, "files": files, "wall_s": time.perf_counter() - t0}

@@ -56,10 +56,11 @@ def _grid_interp(v, g0, dg, table):
 
 
 @njit(parallel=True, fastmath=True, cache=True, nogil=True)
-def element_pass(T, phi, x, y, z, Tg0, dTg, ksolid, porosity, kfield, out):
+def element_pass(T, phi, x, y, z, Tg0, dTg, ksolid, sfield, kdfield, out):
     """out[i, j, k, a] = (K_e T_e)[a] for every element; local node a = ax*4 + ay*2 + az.
 
-    kfield: optional per-element multiplier of k (ones for a homogeneous bed).
+    k_e = k_s(T) ((1 - phi) s_e + phi kd_e) with the element's solid fraction s_e and
+    dense factor kd_e (thermal/bed.py); s_e = 1 - porosity, kd_e = 1 is the homogeneous bed.
     """
     nx, ny, nz = T.shape
     for i in prange(nx - 1):
@@ -83,7 +84,7 @@ def element_pass(T, phi, x, y, z, Tg0, dTg, ksolid, porosity, kfield, out):
                 ph = 0.125 * (phi[i, j, k] + phi[i, j, k + 1] + phi[i, j + 1, k] + phi[i, j + 1, k + 1]
                               + phi[i + 1, j, k] + phi[i + 1, j, k + 1] + phi[i + 1, j + 1, k]
                               + phi[i + 1, j + 1, k + 1])
-                ke = _grid_interp(Te, Tg0, dTg, ksolid) * (1.0 - porosity * (1.0 - ph)) * kfield[i, j, k]
+                ke = _grid_interp(Te, Tg0, dTg, ksolid) * ((1.0 - ph) * sfield[i, j, k] + ph * kdfield[i, j, k])
                 u = _az(mzd, mzo, t)
                 v = _az(kzd, kzo, t)
                 r = _add(_ax(kxd, kxo, _ay(myd, myo, u)),
@@ -116,9 +117,13 @@ def _invert_enthalpy(h, T_guess, Tg0, dTg, hgrid):
 
 
 @njit(parallel=True, fastmath=True, cache=True, nogil=True)
-def node_pass(h, T, eflux, vx, vy, vz, dt, Ex, Ey, Ez, eps_sigma, hconv, Tamb,
+def node_pass(h, T, eflux, vx, vy, vz, dt, Ex, Ey, Ez, cinv, eps_sigma, hconv, Tamb,
               Tg0, dTg, hgrid, h_new, T_new, dTmax_i, loss_i):
-    """Explicit enthalpy update of every node; returns per-x-slab max |dT| and top losses (J)."""
+    """Explicit enthalpy update of every node; returns per-x-slab max |dT| and top losses (J).
+
+    Ez[i, j, k]: depth profile of node column (i, j); cinv = 1 / c_i, the inverse heat-capacity
+    scale (nodal enthalpy H = c_i h_ref(T), so T = h_ref^-1(H / c_i)).
+    """
     nx, ny, nz = T.shape
     ns = Ex.shape[0]
     TambK4 = (Tamb + KELVIN) ** 4
@@ -144,7 +149,7 @@ def node_pass(h, T, eflux, vx, vy, vz, dt, Ex, Ey, Ez, eps_sigma, hconv, Tamb,
                 e = 0.0
                 for s in range(ns):
                     e += Ex[s, i] * Ey[s, j]
-                e *= Ez[k]
+                e *= Ez[i, j, k]
                 q = 0.0
                 if k == 0:
                     Tk = T[i, j, 0]
@@ -154,7 +159,7 @@ def node_pass(h, T, eflux, vx, vy, vz, dt, Ex, Ey, Ez, eps_sigma, hconv, Tamb,
                 vol = vx[i] * vy[j] * vz[k]
                 hn = h[i, j, k] + (dt * (r - q) + e) / vol
                 h_new[i, j, k] = hn
-                tn = _invert_enthalpy(hn, T[i, j, k], Tg0, dTg, hgrid)
+                tn = _invert_enthalpy(hn * cinv[i, j, k], T[i, j, k], Tg0, dTg, hgrid)
                 T_new[i, j, k] = tn
                 d = abs(tn - T[i, j, k])
                 if d > dmax:
@@ -187,10 +192,12 @@ def commit_pass(T, Tpeak, phi, T_on, T_end, T_watch, rising_i):
 
 
 @njit(parallel=True, cache=True)
-def gershgorin_rate(x, y, z, kmax, cap_min, top_coeff):
+def gershgorin_rate(x, y, z, kmax_e, cap_node, top_coeff):
     """Upper bound of the largest eigenvalue of C^-1 K (1/s): the explicit step must stay below 2/it.
 
-    Row sums of |K_e| for the factorised box element: |K1| rows sum to 2/h, M1 rows to h/2.
+    kmax_e: per-element bound of k (W/m K); cap_node: per-node lower bound of the volumetric
+    heat capacity (J/m^3 K).  Row sums of |K_e| for the factorised box element: |K1| rows sum
+    to 2/h, M1 rows to h/2.
     """
     nx, ny, nz = len(x), len(y), len(z)
     best = np.zeros(nx)
@@ -216,12 +223,12 @@ def gershgorin_rate(x, y, z, kmax, cap_min, top_coeff):
                                 continue
                             hz = z[ke + 1] - z[ke]
                             # |Kx My Mz| + ... row sum: (2/hx)(hy/2)(hz/2) + ...
-                            s += kmax * (2.0 / hx * hy * hz / 4.0 + 2.0 / hy * hx * hz / 4.0
+                            s += kmax_e[ie, je, ke] * (2.0 / hx * hy * hz / 4.0 + 2.0 / hy * hx * hz / 4.0
                                          + 2.0 / hz * hx * hy / 4.0)
                             vol += hx * hy * hz / 8.0
                 if k == 0:
                     s += top_coeff * vol / (0.5 * (z[1] - z[0]))
-                rate = s / (cap_min * vol)
+                rate = s / (cap_node[i, j, k] * vol)
                 if rate > m:
                     m = rate
         best[i] = m

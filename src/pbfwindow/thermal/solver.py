@@ -32,6 +32,7 @@ import numpy as np
 
 from ..errors import InputError
 from . import kernels
+from .bed import BedField
 from .mesh import Mesh
 from .properties import BedProperties
 from .source import Beam, ScanPath, depth_profile, step_loads
@@ -67,10 +68,14 @@ def _nodal_sizes(c: np.ndarray) -> np.ndarray:
 def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
              preheat_C: float, ambient_C: float | None = None, dT_tol_K: float = 10.0,
              watch_C: float | None = None, dwell_max_s: float | None = None,
-             conductivity_field: np.ndarray | None = None,
+             bed: BedField | None = None,
              snapshot_times_s: tuple[float, ...] = (), progress=None,
              max_steps: int = 2_000_000) -> ThermalResult:
-    """Run the scan path over the bed from a uniform preheat; return fields and bookkeeping."""
+    """Run the scan path over the bed from a uniform preheat; return fields and bookkeeping.
+
+    bed: the heterogeneous solid-fraction field (thermal/bed.py, pbfwindow.mapping);
+    None is the homogeneous bed of porosity props.porosity.
+    """
     if dT_tol_K <= 0:
         raise InputError("dT_tol_K", dT_tol_K, "must be > 0")
     t_wall = time.perf_counter()
@@ -79,18 +84,31 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
     nx, ny, nz = mesh.shape
     x, y, z = mesh.x, mesh.y, mesh.z
     vx, vy, vz = _nodal_sizes(x), _nodal_sizes(y), _nodal_sizes(z)
-    Ez = np.ascontiguousarray(depth_profile(z, beam))
     Tg0 = float(props.T_grid_C[0])
     dTg = float(props.T_grid_C[1] - props.T_grid_C[0])
     hgrid, ksg = props.h_grid_J_m3, props.ksolid_grid_W_mK
     eps_sigma = props.emissivity * kernels.SIGMA_SB
-    kfield = (np.ones((nx - 1, ny - 1, nz - 1)) if conductivity_field is None
-              else np.ascontiguousarray(conductivity_field, dtype=np.float64))
-    if kfield.shape != (nx - 1, ny - 1, nz - 1):
-        raise InputError("conductivity_field shape", kfield.shape, f"must be the element grid {(nx - 1, ny - 1, nz - 1)}")
+    if bed is None:  # homogeneous: the uniform arrays, exactly today's relations
+        s_ref = 1.0 - props.porosity
+        sfield = np.full((nx - 1, ny - 1, nz - 1), s_ref)
+        kdfield = np.ones_like(sfield)
+        cap = np.ones((nx, ny, nz))
+        Ez = np.ascontiguousarray(np.broadcast_to(depth_profile(z, beam), (nx, ny, nz)))
+    else:
+        if not isinstance(bed, BedField):
+            raise InputError("bed", type(bed).__name__, "must be a BedField or None")
+        bed.check_mesh(mesh)
+        if abs(bed.reference_solid_fraction - (1.0 - props.porosity)) > 1e-12:
+            raise InputError("bed reference solid fraction", bed.reference_solid_fraction,
+                             f"must equal 1 - porosity of the bed properties = {1.0 - props.porosity}")
+        sfield, kdfield = bed.solid_fraction, bed.dense_factor()
+        cap = bed.node_capacity(mesh)
+        Ez = bed.depth_profiles(mesh, beam)
+    cinv = np.ascontiguousarray(1.0 / cap)
+    Ez_col = Ez.sum(axis=2)   # energy per unit (Ex Ey) of every column: the delivered-energy tally
 
     T = np.full((nx, ny, nz), float(preheat_C))
-    h = np.full_like(T, float(props.enthalpy(preheat_C)))
+    h = cap * float(props.enthalpy(preheat_C))
     h0 = h.copy()
     Tpeak = T.copy()
     phi = np.clip((T - props.melt_onset_C) / (props.melt_end_C - props.melt_onset_C), 0.0, 1.0)
@@ -101,8 +119,8 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
     # stability bound (hottest plausible surface for the radiation term)
     T_hot = max(3.0 * props.melt_end_C, 2000.0) + kernels.KELVIN
     top_coeff = 4.0 * eps_sigma * T_hot**3 + props.convection_W_m2K
-    k_bound = props.k_max_W_mK * float(kfield.max())
-    rate = kernels.gershgorin_rate(x, y, z, k_bound, props.rho_powder_kg_m3 * props.cp_min_J_kgK, top_coeff)
+    k_bound = np.ascontiguousarray(props.k_max_W_mK * np.maximum(sfield, kdfield))
+    rate = kernels.gershgorin_rate(x, y, z, k_bound, props.rho_powder_kg_m3 * props.cp_min_J_kgK * cap, top_coeff)
     dt_stable = 0.9 * 2.0 / rate
     t_scan = path.end_time_s
     dt_min, dt = 1e-5 * t_scan, min(1e-2 * t_scan, dt_stable)
@@ -131,8 +149,8 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
             Ey = np.ascontiguousarray(np.array([b for _, b in loads]))
         else:
             Ex, Ey = np.zeros((0, nx)), np.zeros((0, ny))
-        kernels.element_pass(T, phi, x, y, z, Tg0, dTg, ksg, props.porosity, kfield, eflux)
-        kernels.node_pass(h, T, eflux, vx, vy, vz, dt, Ex, Ey, Ez, eps_sigma,
+        kernels.element_pass(T, phi, x, y, z, Tg0, dTg, ksg, sfield, kdfield, eflux)
+        kernels.node_pass(h, T, eflux, vx, vy, vz, dt, Ex, Ey, Ez, cinv, eps_sigma,
                           props.convection_W_m2K, Tamb, Tg0, dTg, hgrid, h_new, T_new, dTmax_i, loss_i)
         dTmax = float(dTmax_i.max())
         if dTmax > 2.0 * dT_tol_K and dt > 2.0 * dt_min:
@@ -140,7 +158,7 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
             rejected += 1
             continue
         # accept
-        delivered += sum(float(a.sum()) * float(b.sum()) for a, b in loads) * float(Ez.sum())
+        delivered += sum(float(a @ Ez_col @ b) for a, b in loads)
         lost += float(loss_i.sum())
         h, h_new = h_new, h
         T, T_new = T_new, T
