@@ -53,3 +53,18 @@ def test_dask_local_cluster_two_workers(tmp_path):
                      workers=2, progress=False)
     assert [r["y"] for r in out.results] == [0, 1, 4, 9, 16]
     assert len(list(tmp_path.glob("*.json"))) == 5
+
+
+def test_point_failed_not_retried(tmp_path):
+    from pbfwindow.sweep import PointFailed
+    calls = []
+
+    def unstable(task):
+        calls.append(task["x"])
+        if task["x"] == 1:
+            raise PointFailed("blew up")
+        return square(task)
+
+    out = run_points(unstable, [{"x": i} for i in range(3)], tmp_path, progress=False, retries=3)
+    assert calls == [0, 1, 2]            # the failing point ran once
+    assert out.results[1] is None and "blew up" in out.failed[0][1] and out.results[2] == {"y": 4}

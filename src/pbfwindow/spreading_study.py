@@ -63,9 +63,15 @@ def spread_and_analyze(task: dict) -> dict:
     if _in_dask_worker():  # one numba thread per Dask worker: workers = cores
         import numba
         numba.set_num_threads(max(1, int(task.get("threads", 1))))
+    from .dem.engine import BlowUpError
+    from .sweep import PointFailed
     case = SpreadCase.build(**task["case"])
     t0 = time.perf_counter()
-    res = spread(case, task["run_dir"], resume=True, progress=False)
+    try:
+        res = spread(case, task["run_dir"], resume=True, progress=False)
+    except BlowUpError as exc:  # this point's run is unstable: report it, keep the others
+        raise PointFailed(f"u = {case.speed_m_s} m/s, t = {case.layer_thickness_m * 1e3:g} mm, "
+                          f"seed {case.seed}: {exc}") from None
     material = load_material(case.material)
     q = analyze_layer(res.layer, material)
     d = q.to_dict()

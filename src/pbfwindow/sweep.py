@@ -20,6 +20,11 @@ from .errors import InputError
 from .io import read_json, write_json
 
 
+class PointFailed(RuntimeError):
+    """A point that failed for a reason a retry cannot change (e.g. a DEM blow-up):
+    reported at once, not retried, and the sweep goes on."""
+
+
 def point_key(task: dict) -> str:
     blob = json.dumps(task, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
@@ -37,6 +42,8 @@ def _run_with_retries(fn, task, retries):
     for _ in range(retries + 1):
         try:
             return fn(task), None
+        except PointFailed as exc:
+            return None, f"{type(exc).__name__}: {exc}"
         except InputError:
             raise  # bad input is the user's to fix, not a failed point: stop at once
         except Exception as exc:  # a failed point must not kill the sweep
