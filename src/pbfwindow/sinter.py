@@ -260,6 +260,13 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     rows = sinter_sweep(material, points, s, store_dir=inside(root, "points") if root else None,
                         scheduler=scheduler, progress=progress, vtu_dir=vtu_dir,
                         layer_state=layer_state, smoothing_m=smoothing_m)
+    files = {}  # the melt pools are kept even when no window can be derived from them
+    if root is not None:
+        cols = MELT_POOL_COLUMNS + ["length_mm", "depth_sd_mm", "width_sd_mm", "depth_min_mm", "depth_max_mm",
+                                    "width_min_mm", "width_max_mm", "lack_of_fusion_fraction",
+                                    "over_sintering_fraction", "nodes", "time_steps", "wall_s"]
+        files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), cols,
+                                            [[r[c] for c in cols] for r in rows])
     window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
                                     spot_diameter_mm=2e3 * s.spot_radius_m, **lim)
     window["optics"] = {"attenuation_per_m": material.optics.attenuation_per_m,
@@ -269,13 +276,7 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
         from .mechanics.coupling import mechanics_for_window
         window["mechanics"] = mechanics_for_window(material, window, s,
                                                    out_dir=inside(root, "mechanics") if root else None)
-    files = {}
     if root is not None:
-        cols = MELT_POOL_COLUMNS + ["length_mm", "depth_sd_mm", "width_sd_mm", "depth_min_mm", "depth_max_mm",
-                                    "width_min_mm", "width_max_mm", "lack_of_fusion_fraction",
-                                    "over_sintering_fraction", "nodes", "time_steps", "wall_s"]
-        files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), cols,
-                                            [[r[c] for c in cols] for r in rows])
         if vtu_dir is not None:
             files["vtu_dir"] = vtu_dir
         files.update(write_window_outputs(rows, window, root, plots=plots))
