@@ -214,6 +214,21 @@ def neighbour_list(sx, srad, sbody, bfixed, bactive, width, extra, old_start, ol
     return count, nj, hist, tstart, tslot
 
 
+@njit(inline="always")
+def _add_wall_contact(res, sf, st, i, delta, ri, ovr):
+    """Add a wall contact's force and torque to sphere i; return the updated overlap ratio."""
+    if res[9]:
+        sf[i, 0] += res[0]
+        sf[i, 1] += res[1]
+        sf[i, 2] += res[2]
+        st[i, 0] += res[3]
+        st[i, 1] += res[4]
+        st[i, 2] += res[5]
+        if delta > 0.0:
+            ovr = max(ovr, delta / ri)
+    return ovr
+
+
 @njit(cache=True, parallel=True, fastmath=FM)
 def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
             # bodies
@@ -389,15 +404,7 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                     res = contact(0.0, 0.0, 1.0, delta, li, 0.0, ri, 1.0 / sinvm[i], sinvI[i], 0.0,
                                   vcx, vcy, vcz, sw[i, 0], sw[i, 1], sw[i, 2], pw,
                                   rolling_model, dt, whist[i, W_SUB])
-                    if res[9]:
-                        sf[i, 0] += res[0]
-                        sf[i, 1] += res[1]
-                        sf[i, 2] += res[2]
-                        st[i, 0] += res[3]
-                        st[i, 1] += res[4]
-                        st[i, 2] += res[5]
-                        if delta > 0.0:
-                            ovr = max(ovr, delta / ri)
+                    ovr = _add_wall_contact(res, sf, st, i, delta, ri, ovr)
             if roller_on:
                 ex = xi0 - rx0
                 ez = xi2 - roller_z
@@ -417,15 +424,7 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                     res = contact(nx, 0.0, nz, delta, li, roller_R, Reff, 1.0 / sinvm[i],
                                   sinvI[i], 0.0, vcx, vcy, vcz, sw[i, 0], sw[i, 1] + roller_omega,
                                   sw[i, 2], pw, rolling_model, dt, whist[i, W_ROLL])
-                    if res[9]:
-                        sf[i, 0] += res[0]
-                        sf[i, 1] += res[1]
-                        sf[i, 2] += res[2]
-                        st[i, 0] += res[3]
-                        st[i, 1] += res[4]
-                        st[i, 2] += res[5]
-                        if delta > 0.0:
-                            ovr = max(ovr, delta / ri)
+                    ovr = _add_wall_contact(res, sf, st, i, delta, ri, ovr)
         maxov = max(maxov, ovr)
         # ---- 3. bodies: gather forces, gravity, second half-kick ----
         for b in prange(nb):
