@@ -81,6 +81,20 @@ def disc_rectangle_area(rho, x0, x1, y0, y1):
     return max(a, 0.0)
 
 
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _add_breakpoints(bp, nbp, h2, za, zb):
+    """Append +-sqrt(h2) to bp where they fall inside (za, zb); return the new count."""
+    if h2 > 0.0:
+        h = math.sqrt(h2)
+        if za < h < zb:
+            bp[nbp] = h
+            nbp += 1
+        if za < -h < zb:
+            bp[nbp] = -h
+            nbp += 1
+    return nbp
+
+
 @nb.njit(cache=True, fastmath=False)
 def sphere_box_volume(r, x0, x1, y0, y1, z0, z1, gl_map, gl_jac):
     """Volume of the sphere (radius r, centre 0) inside the box [x0,x1]x[y0,y1]x[z0,z1].
@@ -108,26 +122,10 @@ def sphere_box_volume(r, x0, x1, y0, y1, z0, z1, gl_map, gl_jac):
     ed[2] = y0
     ed[3] = y1
     for i in range(4):
-        h2 = r2 - ed[i] * ed[i]
-        if h2 > 0.0:
-            h = math.sqrt(h2)
-            if za < h < zb:
-                bp[nbp] = h
-                nbp += 1
-            if za < -h < zb:
-                bp[nbp] = -h
-                nbp += 1
+        nbp = _add_breakpoints(bp, nbp, r2 - ed[i] * ed[i], za, zb)
     for i in range(2):
         for j in range(2, 4):
-            h2 = r2 - ed[i] * ed[i] - ed[j] * ed[j]
-            if h2 > 0.0:
-                h = math.sqrt(h2)
-                if za < h < zb:
-                    bp[nbp] = h
-                    nbp += 1
-                if za < -h < zb:
-                    bp[nbp] = -h
-                    nbp += 1
+            nbp = _add_breakpoints(bp, nbp, r2 - ed[i] * ed[i] - ed[j] * ed[j], za, zb)
     pts = np.sort(bp[:nbp])
     vol = 0.0
     for k in range(nbp - 1):
