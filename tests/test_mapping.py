@@ -178,3 +178,27 @@ def test_mapped_bare_strip_deepens_the_pool_there():
     # away from the strip the lattice (packing = s_ref) gives the homogeneous pool
     assert np.mean(off_strip) == pytest.approx(mp0.depth_m, rel=0.03)
     assert mp.depth_sd_m > 10 * mp0.depth_sd_m
+
+
+def test_overfull_cells_are_capped_and_the_column_keeps_its_volume():
+    """A cluster denser than solid in one cell (small smoothing, sunk spheres on the base
+    powder) is clipped to s <= 1 with the excess moved down its column: volume conserved."""
+    rng = np.random.default_rng(3)
+    base_top, t = 1e-3, 2 * A
+    n = 400
+    pos = np.column_stack([rng.uniform(1.0e-3, 1.02e-3, n), rng.uniform(0.0, A, n),
+                           base_top + t - rng.uniform(0.5 * A, 2.5 * A, n)])  # half below depth t
+    st = ParticleState(position_m=pos, radius_m=np.full(n, 0.2 * A), density_kg_m3=np.full(n, 1300.0),
+                       box_m=(0.0, 2e-3, 0.0, W), base_top_m=base_top, layer_thickness_m=t)
+    mesh = box_mesh(ny_periods=1)
+    bed = solid_fraction_field(st, mesh, S_REF, x_window_m=(0.0, 2e-3), smoothing_m=0.05 * A)
+    s = bed.solid_fraction
+    assert s.max() <= 1.0 and s.min() >= 0.0
+    assert bed.info["capped_volume_m3"] > 0  # the case does overflow without the cap
+    hx, hy, hz = np.diff(mesh.x), np.diff(mesh.y), np.diff(mesh.z)
+    ve = hx[:, None, None] * hy[None, :, None] * hz[None, None, :]
+    ref = S_REF * np.clip((mesh.z[1:] - np.maximum(mesh.z[:-1], t)) / hz, 0.0, 1.0)
+    a, b = (int(np.searchsorted(mesh.x, v)) for v in bed.info["thermal_x_window_m"])
+    total = ((s - ref[None, None, :]) * ve)[a:b].sum()
+    assert total == pytest.approx(n * 4 / 3 * np.pi * (0.2 * A) ** 3, rel=1e-10)
+    assert s[a:b, :, 1].max() == pytest.approx(1.0)  # the cell that overflowed is full

@@ -64,9 +64,16 @@ def test_default_criteria_give_the_known_optimal_thickness():
 def test_criteria_move_the_optimum():
     loose = spreading_window(table(), {"density_tolerance_fraction": 0.10})
     assert loose["optimal_thickness_mm"] == pytest.approx(0.11)   # 0.41321 >= 0.9 * 0.44933
-    # rough thin layers: Sq 30 um > D50/2 = 23.4 um below t = 0.13
-    rough = spreading_window(table(sq=lambda u, t: 30.0 if t < 0.125 else 12.0))
+    # rough thin layers: Sq 31 um > t/4 (30 um at t = 0.12) below t = 0.13
+    rough = spreading_window(table(sq=lambda u, t: 31.0 if t < 0.125 else 12.0))
     assert rough["optimal_thickness_mm"] == pytest.approx(0.13)
+    assert rough["points"][0]["surface_sq_max_um"] == pytest.approx(0.25 * 1e3 * rough["points"][0]["layer_thickness_mm"])
+    # Sq 25 um passes t/4 at t = 0.12 (30 um) but not the optional D50/2 = 23.35 um
+    mild = table(sq=lambda u, t: 25.0 if t < 0.125 else 12.0)
+    assert spreading_window(mild)["optimal_thickness_mm"] == pytest.approx(0.12)
+    assert spreading_window(mild, {"sq_max_fraction_of_d50": 0.5})["optimal_thickness_mm"] == pytest.approx(0.13)
+    assert spreading_window(table(sq=lambda u, t: 99.0), {"sq_max_fraction_of_thickness": None}
+                            )["optimal_thickness_mm"] == pytest.approx(0.12)      # surface check off
     tap = spreading_window(table(), WindowCriteria(density_reference="tap_density"))
     # 95 % of the tap density 0.4157 = 0.39492: t = 0.11 (0.41321) passes, and its SD
     # 0.017358 is below 1.5 x 0.010135 + 0.005 = 0.020202, so 0.11 is acceptable
@@ -80,6 +87,19 @@ def test_criteria_move_the_optimum():
     assert overall["optimal_thickness_mm"] == pytest.approx(0.13)
 
 
+def test_bare_patches_not_see_through_gaps_are_the_defect():
+    rows = table(bare=lambda u, t: 0.05)                 # every layer has 5 % see-through gaps
+    for r in rows:
+        r["bare_patch_fraction"] = 0.03 if r["layer_thickness_mm"] < 0.135 else 0.0
+    w = spreading_window(rows)
+    assert w["optimal_thickness_mm"] == pytest.approx(0.14)   # the patches decide, by default
+    assert spreading_window(rows, {"max_bare_patch_fraction": None})["optimal_thickness_mm"] == pytest.approx(0.12)
+    strict = spreading_window(rows, {"max_bare_fraction": 0.01})   # see-through counted too: nothing passes
+    assert strict["optimal_thickness_mm"] is None and "bare" in strict["reason"]
+    # a table without the patch column is judged on what it has
+    assert spreading_window(table(bare=lambda u, t: 0.05))["optimal_thickness_mm"] == pytest.approx(0.12)
+
+
 def test_uniformity_criterion():
     strict = spreading_window(table(), {"sd_tolerance_fraction": 0.0, "sd_tolerance_abs_g_cm3": 0.001,
                                         "density_tolerance_fraction": 0.5})
@@ -90,7 +110,10 @@ def test_uniformity_criterion():
 
 
 def test_no_point_passes_gives_none_and_a_reason():
-    w = spreading_window(table(bare=lambda u, t: 0.05))
+    rows = table()
+    for r in rows:
+        r["bare_patch_fraction"] = 0.05
+    w = spreading_window(rows)
     assert w["optimal_thickness_mm"] is None and w["acceptable"] == []
     assert w["packing_fraction"] is None and w["density_mean_g_cm3"] is None
     assert "bare" in w["reason"]
@@ -116,8 +139,9 @@ def test_chosen_speed_and_bad_input():
     del bad[1]["surface_sq_um"]
     with pytest.raises(InputError):
         aggregate_seeds(bad[1:])
-    with pytest.raises(InputError):
-        spreading_window(table(mat="my-powder"))                       # no D50 known
+    with pytest.raises(InputError):                                   # no D50 known for a D50 bound
+        spreading_window(table(mat="my-powder"), {"sq_max_fraction_of_d50": 0.5})
+    assert spreading_window(table(mat="my-powder"))["optimal_thickness_mm"] == 0.12   # t/4 needs no D50
     assert spreading_window(table(mat="my-powder"), {"d50_um": 40})["optimal_thickness_mm"] == 0.12
 
 

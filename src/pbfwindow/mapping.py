@@ -18,7 +18,11 @@ Conservative mapping (docs/mapping.md):
   elements outside it get the window's mean solid fraction of the same depth
   row; elements below the layer get the reference powder solid fraction
   (1 - porosity) for the part of their interval below depth t, plus any
-  layer-sphere volume that reaches there.
+  layer-sphere volume that reaches there;
+* no element holds more than solid (s <= 1): where clustered spheres, or layer
+  spheres sunk into the base's pores on top of the reference powder, exceed it,
+  the excess moves to the next element down the same column (then up, if the
+  column's bottom is full), so every column keeps its solid volume.
 The loop over spheres is compiled (numba) and serial: it runs once per track,
 not per time step, and a serial scatter has no write conflicts.
 """
@@ -104,6 +108,26 @@ def _scatter(xc, yc, zc, rad, xe, ye, ze, sigma, period, out):
                         out[i, j, k] += a * wz[k]
 
 
+def _cap_columns(s: np.ndarray, ve: np.ndarray, cap: float = 1.0) -> float:
+    """Clip s (nx, ny, nz; z = depth) to <= cap in place, moving each element's excess
+    volume down its column, then what reaches the bottom back up.  Returns the volume moved."""
+    v = s * ve
+    vmax = cap * ve
+    moved = 0.0
+    nz = s.shape[2]
+    for order in (range(nz - 1), range(nz - 1, 0, -1)):   # one z row at a time, all columns at once
+        for k in order:
+            nxt = k + 1 if order.step == 1 else k - 1
+            excess = np.maximum(v[:, :, k] - vmax[:, :, k], 0.0)
+            if excess.any():
+                v[:, :, k] -= excess
+                v[:, :, nxt] += excess
+                moved += float(excess.sum())
+    s[...] = v / ve
+    np.minimum(s, cap, out=s)  # round-off only: the column volume is at most cap x its volume
+    return moved
+
+
 def layer_spheres(state: ParticleState) -> np.ndarray:
     """Indices of the layer's spheres: not fixed, centre below the roller gap's top."""
     top = float(state.base_top_m) + float(state.layer_thickness_m)
@@ -169,6 +193,7 @@ def solid_fraction_field(state: ParticleState, mesh: Mesh, reference_solid_fract
     ve = hx[ia:ib, None, None] * hy[None, :, None] * hz[None, None, :]
     below = np.clip((mesh.z[1:] - np.maximum(mesh.z[:-1], t)) / hz, 0.0, 1.0)  # part of interval below t
     s_win = vol / ve + s_ref * below[None, None, :]
+    moved = _cap_columns(s_win, ve)
     row_mean = (s_win * ve).sum(axis=(0, 1)) / ve.sum(axis=(0, 1))
     s = np.broadcast_to(row_mean, (nx - 1, ny - 1, nz - 1)).copy()
     s[ia:ib] = s_win
@@ -179,5 +204,6 @@ def solid_fraction_field(state: ParticleState, mesh: Mesh, reference_solid_fract
             "dem_x_window_m": (float(lo_dem), float(hi_dem)), "thermal_x_window_m": (float(x[ia]), float(x[ib])),
             "spheres": len(rad), "layer_solid_volume_m3": float(4.0 / 3.0 * np.pi * np.sum(rad**3)),
             "mapped_volume_m3": float(vol.sum()), "window_layer_solid_fraction": layer_mean,
-            "y_periods": float((mesh.y[-1] - mesh.y[0]) / W)}
+            "y_periods": float((mesh.y[-1] - mesh.y[0]) / W),
+            "capped_volume_m3": moved}
     return BedField(s, s_ref, info=info)

@@ -77,7 +77,7 @@ def write_report(study: dict, path) -> Path:
     parts.append("<h3>Acceptance criteria</h3>" + _table(
         [{"criterion": k, "value": v} for k, v in (w1.get("criteria") or {}).items()], ["criterion", "value"]))
     cols = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3", "density_sd_g_cm3",
-            "packing_fraction", "surface_sq_um", "bare_fraction", "particles", "wall_s"]
+            "packing_fraction", "surface_sq_um", "bare_fraction", "bare_patch_fraction", "particles", "wall_s"]
     parts.append("<h3>Runs</h3>" + _table(sp["rows"], cols))
     if sp.get("failed"):
         parts.append("<h3>Failed runs</h3><pre>" + html.escape(json.dumps(sp["failed"], indent=1)) + "</pre>")
@@ -101,6 +101,51 @@ def write_report(study: dict, path) -> Path:
         parts.append(_table(fits, ["figure", "form", "a", "b", "r2"]))
         parts.append(_img(s2["files"].get("window_png", ""), "laser window (scan speed, power)"))
         parts.append(_img(s2["files"].get("fits_png", ""), "melt pool against energy density"))
+    if study.get("heterogeneous"):
+        parts.append(_heterogeneous_section(study))
     parts.append("<h2>Every input</h2><pre>" + html.escape(json.dumps(study["case"], indent=2)) + "</pre>")
     parts.append("</body></html>")
     return write_text(path, "\n".join(parts))
+
+
+def _window_cells(w: dict | None) -> dict:
+    if not w:
+        return {"window E_P (J/mm²)": "none", "contour E_P (J/mm²)": "", "interior E_P (J/mm²)": "",
+                "max hatch (mm)": ""}
+    c, i, ww = w["contour"], w["interior"], w["window"]
+    return {"window E_P (J/mm²)": f"{ww['energy_density_min_J_mm2']:.5f} – {ww['energy_density_max_J_mm2']:.5f}",
+            "contour E_P (J/mm²)": f"{c['energy_density_J_mm2']:.5f}",
+            "interior E_P (J/mm²)": f"{i['energy_density_J_mm2']:.5f}", "max hatch (mm)": f"{i['max_hatch_mm']:.3f}"}
+
+
+def _heterogeneous_section(study: dict) -> str:
+    """Homogeneous and mapped-layer windows side by side, and the along-track spread of the pools."""
+    parts = ["<h2>Stage 2 on the spread layers themselves (mapped beds)</h2>",
+             "<p>Each layer's particle state is mapped onto the thermal mesh (local solid fraction, "
+             "conductivity, heat capacity and attenuation); the reference porosity is the layer's own mean, "
+             "so the difference from the homogeneous bed is the heterogeneity alone.</p>"]
+    side = []
+    for name, s2 in study["sintering"].items():
+        side.append({"bed": f"homogeneous ({name} porosity {s2['porosity']:.3f})",
+                     "layer (u m/s, t mm)": f"-, {study['layer_thickness_mm']}",
+                     **_window_cells(s2.get("window"))})
+    for name, h in study["heterogeneous"].items():
+        lay = h["layer"]
+        side.append({"bed": f"mapped {name} layer (porosity {h['porosity']:.3f})",
+                     "layer (u m/s, t mm)": f"{lay['speed_m_s']:g}, {lay['layer_thickness_mm']:g}",
+                     **_window_cells(h.get("window")),
+                     **{k: v for k, v in h.get("track_spread", {}).items()}})
+    cols = ["bed", "layer (u m/s, t mm)", "window E_P (J/mm²)", "contour E_P (J/mm²)", "interior E_P (J/mm²)",
+            "max hatch (mm)", "mean_depth_sd_mm", "mean_lack_of_fusion_fraction", "mean_over_sintering_fraction"]
+    parts.append(_table(side, cols))
+    for name, h in study["heterogeneous"].items():
+        parts.append(f"<h3>Mapped {html.escape(name)} layer: melt pools along the track</h3>")
+        if h.get("error"):
+            parts.append(f"<p class='note'>{html.escape(h['error'])}</p>")
+        parts.append(_table(h.get("rows", []), ["power_W", "speed_mm_s", "energy_density_J_mm2", "depth_mm",
+                                                "depth_sd_mm", "depth_min_mm", "depth_max_mm", "width_mm",
+                                                "width_sd_mm", "peak_temperature_C", "lack_of_fusion_fraction",
+                                                "over_sintering_fraction"]))
+        files = h.get("files", {})
+        parts.append(_img(files.get("window_png", ""), f"laser window on the mapped {name} layer"))
+    return "\n".join(parts)

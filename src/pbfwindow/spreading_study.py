@@ -17,11 +17,20 @@ from .errors import InputError, require_range
 SPEEDS_M_S = (0.1, 0.2, 0.3, 0.4, 0.5)
 THICKNESSES_MM = (0.10, 0.11, 0.12, 0.13, 0.14, 0.15)
 SPEED_STUDY_THICKNESS_MM = 0.12
+#: pile = this x tap-density powder for the layer (unless the case sets the powder)
+DEFAULT_DOSE_FACTOR = 1.5
+#: the study's bed (SpreadCase fields, each overridable by the case): 1.2 x 0.3 mm
+#: (25.7 x 6.4 D50 of PEEK) keeps one run at minutes on one core, so the METHOD
+#: design x 3 seeds fits in an hour on 2 cores; a wider bed goes to LAMMPS
+STUDY_BED = {"bed_length_m": 1.2e-3, "bed_width_m": 0.3e-3, "settle_time_s": 0.5e-3,
+             "final_settle_time_s": 0.1e-3, "snapshots": 0}
+#: a run that blows up is retried this many times, each at half the time step
+BLOWUP_RETRIES = 2
 THICKNESS_STUDY_SPEED_M_S = 0.2
 
 ROW_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
-               "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction", "particles",
-               "wall_s"]
+               "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
+               "bare_patch_fraction", "particles", "wall_s", "time_step_s"]
 
 
 def design_points(design: str = "thickness", speeds_m_s=None, thicknesses_mm=None) -> list[tuple[float, float]]:
@@ -58,50 +67,101 @@ def _in_dask_worker() -> bool:
 def spread_and_analyze(task: dict) -> dict:
     """One study point: DEM spread -> layer analysis -> a spreading.csv row (plain data)."""
     from .dem import SpreadCase, spread
-    from .layer import analyze_layer
-    from .materials import load_material
     if _in_dask_worker():  # one numba thread per Dask worker: workers = cores
         import numba
         numba.set_num_threads(max(1, int(task.get("threads", 1))))
     from .dem.engine import BlowUpError
     from .sweep import PointFailed
-    case = SpreadCase.build(**task["case"])
     t0 = time.perf_counter()
-    try:
-        res = spread(case, task["run_dir"], resume=True, progress=False)
-    except BlowUpError as exc:  # this point's run is unstable: report it, keep the others
+    if task.get("engine", "builtin") == "lammps":
+        case, res = _spread_lammps(task)
+        return _row(res["layer"], res["summary"], case, t0, task["run_dir"], 0)
+    errors = []
+    for attempt in range(BLOWUP_RETRIES + 1):
+        # a blow-up (a particle wedged between roller and base at too coarse a step) is
+        # retried from scratch at half the time step, then reported
+        c = dict(task["case"])
+        c["time_step_safety"] = c.get("time_step_safety", SpreadCase.model_fields["time_step_safety"].default) \
+            / 2 ** attempt
+        case = SpreadCase.build(**c)
+        run_dir = task["run_dir"] if attempt == 0 else f"{task['run_dir']}_dt{2 ** attempt}"
+        try:
+            res = spread(case, run_dir, resume=True, progress=False)
+            break
+        except BlowUpError as exc:
+            errors.append(f"safety {case.time_step_safety:g}: {exc}")
+    else:
         raise PointFailed(f"u = {case.speed_m_s} m/s, t = {case.layer_thickness_m * 1e3:g} mm, "
+                          f"seed {case.seed}: " + "; ".join(errors)) from None
+    return _row(res.layer, res.summary, case, t0, run_dir, attempt)
+
+
+def _spread_lammps(task: dict):
+    """One point on LAMMPS (pbfwindow.lammps): the same case, the same layer state."""
+    from .dem import SpreadCase
+    from .lammps.run import LammpsRunError
+    from .lammps.spread import spread_lammps
+    from .sweep import PointFailed
+    case = SpreadCase.build(**task["case"])
+    lmp = dict(task.get("lammps") or {})
+    try:
+        res = spread_lammps(case, task["run_dir"], ranks=int(lmp.get("ranks", 1)), launcher=lmp.get("launcher"),
+                            executable=lmp.get("executable"), timeout_s=lmp.get("timeout_s"))
+    except LammpsRunError as exc:   # a failed or killed run: reported, the other points go on
+        raise PointFailed(f"LAMMPS, u = {case.speed_m_s} m/s, t = {case.layer_thickness_m * 1e3:g} mm, "
                           f"seed {case.seed}: {exc}") from None
-    material = load_material(case.material)
-    q = analyze_layer(res.layer, material)
+    return case, res
+
+
+def _row(layer, summary: dict, case, t0: float, run_dir, retries: int) -> dict:
+    """The spreading.csv row of a finished run (plain data)."""
+    from .layer import analyze_layer
+    from .materials import load_material
+    q = analyze_layer(layer, load_material(case.material))
     d = q.to_dict()
     surf = d["surface"]
     return {"material": case.material, "speed_m_s": case.speed_m_s,
             "layer_thickness_mm": case.layer_thickness_m * 1e3, "seed": case.seed,
             "density_mean_g_cm3": d["density_mean_g_cm3"], "density_sd_g_cm3": d["density_sd_g_cm3"],
             "packing_fraction": d["packing_fraction"], "surface_sq_um": surf["sq_um"],
-            "bare_fraction": surf["bare_fraction"], "particles": int(res.summary["particles"]),
-            "wall_s": time.perf_counter() - t0, "run_dir": str(task["run_dir"]),
-            "particles_lost": int(res.summary.get("particles_lost", 0))}
+            "bare_fraction": surf["bare_fraction"], "bare_patch_fraction": surf["bare_patch_fraction"],
+            "particles": int(summary["particles"]),
+            "wall_s": time.perf_counter() - t0, "run_dir": str(run_dir),
+            "time_step_s": float(summary["time_step_s"]), "retries": retries,
+            "engine": summary.get("engine", "builtin"), "particles_lost": int(summary.get("particles_lost", 0))}
 
 
-def run_spreading_study(material: str = "peek", *, design: str = "thickness", seeds: int = 3,
+def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: int = 3,
                         speeds_m_s=None, thicknesses_mm=None, case: dict | None = None,
                         criteria: dict | None = None, choose_speed_m_s: float | None = None,
                         out_dir="spreading-out", scheduler: str | None = "local",
-                        workers: int | None = None, progress: bool = True) -> dict:
-    """Run the study and write spreading.csv, the plots and spreading_window.json."""
+                        workers: int | None = None, progress: bool = True, engine: str = "builtin",
+                        lammps: dict | None = None) -> dict:
+    """Run the study and write spreading.csv, the plots and spreading_window.json.
+
+    engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
+    timeout_s); the built-in factory still makes and settles each pile.
+    """
     from .dem import SpreadCase
     from .io import inside, out_dir as _out, write_csv
     from .materials import load_material
     from .spreading_window import write_window_report
     mat = load_material(material)
+    if engine not in ("builtin", "lammps"):
+        raise InputError("--engine", engine, "must be builtin or lammps")
+    if engine == "lammps":
+        from .lammps.detect import find_lammps
+        find_lammps((lammps or {}).get("executable"))   # a clear message before any point starts
     if int(seeds) < 1:
         raise InputError("--seeds", seeds, "must be >= 1")
     pts = design_points(design, speeds_m_s, thicknesses_mm)
     root = _out(out_dir)
     base = dict(case or {})
     base.pop("seed", None)
+    for k, v in STUDY_BED.items():
+        base.setdefault(k, v)
+    if not {"particles", "powder_mass_kg", "dose_factor"} & set(base):
+        base["dose_factor"] = DEFAULT_DOSE_FACTOR
     tasks = []
     for u, t in pts:
         for s in range(int(seeds)):
@@ -109,7 +169,10 @@ def run_spreading_study(material: str = "peek", *, design: str = "thickness", se
                      seed=int(s))
             SpreadCase.build(**c)  # validate every point before any run starts
             key = f"{mat.key}_u{u:g}_t{t:g}_s{s}"
-            tasks.append({"case": c, "run_dir": str(inside(root, f"runs/{key}")), "threads": 1})
+            task = {"case": c, "run_dir": str(inside(root, f"runs/{key}")), "threads": 1}
+            if engine == "lammps":   # part of the point's hash: the engines' layers are stored apart
+                task.update(engine="lammps", lammps=dict(lammps or {}))
+            tasks.append(task)
     from .sweep import run_points
     t0 = time.perf_counter()
     out = run_points(spread_and_analyze, tasks, inside(root, "points"), scheduler=scheduler,

@@ -16,10 +16,14 @@ A point (u, t) is acceptable when its seed means pass every criterion of
   material's tap density instead, "best_overall" with the best point overall;
 * uniformity: density_sd <= best_sd x (1 + sd_tolerance_fraction) + sd_tolerance_abs,
   best_sd the smallest mean SD among the same reference points;
-* surface: surface_sq_um <= sq_max_fraction_of_d50 x D50 (default D50 / 2: the
-  top surface deviates less than a median particle radius);
-* bare area: bare_fraction <= max_bare_fraction (default 1 %: "no bare area" with
-  an allowance for grid resolution).
+* surface: surface_sq_um <= sq_max_fraction_of_thickness x t (default t / 4: then
+  95 % of the surface lies within +-t/2 of the mean plane, so the local layer
+  thickness stays inside the band [t/2, 3t/2] that the melt-depth criteria of the
+  laser window, t <= d <= 2t, can absorb); optionally also <= a fraction of D50;
+* bare area: bare_patch_fraction <= max_bare_patch_fraction (default 1 %: no hole
+  where a median particle would fit; the see-through gaps between neighbours that
+  every random packing has are not a defect); optionally bare_fraction (every
+  see-through cell) <= max_bare_fraction.
 
 The optimal thickness is the smallest acceptable thickness at the chosen speed:
 the given speed_m_s, else the speed with the most thicknesses tested among those
@@ -57,10 +61,15 @@ class WindowCriteria(BaseModel):
         0.5, ge=0.0, description="allowed relative excess of the density SD over the best SD")
     sd_tolerance_abs_g_cm3: float = Field(
         0.005, ge=0.0, description="allowed absolute excess of the density SD over the best SD (g/cm3)")
-    sq_max_fraction_of_d50: float = Field(
-        0.5, gt=0.0, description="largest surface Sq as a fraction of D50")
-    max_bare_fraction: float = Field(
-        0.01, ge=0.0, le=1.0, description="largest bare (uncovered) area fraction")
+    sq_max_fraction_of_thickness: Optional[float] = Field(
+        0.25, gt=0.0, description="largest surface Sq as a fraction of the layer thickness (None: off)")
+    sq_max_fraction_of_d50: Optional[float] = Field(
+        None, gt=0.0, description="largest surface Sq as a fraction of D50 (None: off)")
+    max_bare_patch_fraction: Optional[float] = Field(
+        0.01, ge=0.0, le=1.0, description="largest area fraction of bare patches that hold a D50 disc "
+                                          "(None: off)")
+    max_bare_fraction: Optional[float] = Field(
+        None, ge=0.0, le=1.0, description="largest see-through (uncovered) area fraction (None: off)")
     d50_um: Optional[float] = Field(None, gt=0.0, description="D50 of the powder (from the material if unset)")
     tap_density_g_cm3: Optional[float] = Field(
         None, gt=0.0, description="tap density (from the material if unset; needed for tap_density)")
@@ -184,6 +193,31 @@ def _material_defaults(material, material_model):
     return m.powder.d50_um, m.powder.tap_density_kg_m3 / 1000.0
 
 
+def _sq_max_um(crit: WindowCriteria, thickness_mm: float) -> float | None:
+    """The Sq limit at a thickness: the smaller of the thickness and D50 bounds that are set."""
+    lims = []
+    if crit.sq_max_fraction_of_thickness is not None:
+        lims.append(crit.sq_max_fraction_of_thickness * thickness_mm * 1e3)
+    if crit.sq_max_fraction_of_d50 is not None:
+        lims.append(crit.sq_max_fraction_of_d50 * crit.d50_um)
+    return min(lims) if lims else None
+
+
+def describe_criteria(crit: WindowCriteria) -> str:
+    """One line of the criteria in force, for reports and plots."""
+    parts = [f"density >= {1 - crit.density_tolerance_fraction:g} x {crit.density_reference}",
+             f"SD <= {1 + crit.sd_tolerance_fraction:g} x best + {crit.sd_tolerance_abs_g_cm3:g} g/cm3"]
+    if crit.sq_max_fraction_of_thickness is not None:
+        parts.append(f"Sq <= {crit.sq_max_fraction_of_thickness:g} t")
+    if crit.sq_max_fraction_of_d50 is not None:
+        parts.append(f"Sq <= {crit.sq_max_fraction_of_d50:g} D50 = {crit.sq_max_fraction_of_d50 * crit.d50_um:.3g} um")
+    if crit.max_bare_patch_fraction is not None:
+        parts.append(f"bare patches (>= D50) <= {crit.max_bare_patch_fraction:g}")
+    if crit.max_bare_fraction is not None:
+        parts.append(f"see-through area <= {crit.max_bare_fraction:g}")
+    return ", ".join(parts)
+
+
 def _fmt(v, nd=4):
     return "None" if v is None else f"{v:.{nd}g}"
 
@@ -208,7 +242,7 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
     d50, tap = _material_defaults(material, material_model)
     crit = make_criteria(criteria)
     crit = crit.model_copy(update={"d50_um": crit.d50_um or d50, "tap_density_g_cm3": crit.tap_density_g_cm3 or tap})
-    if crit.d50_um is None:
+    if crit.d50_um is None and crit.sq_max_fraction_of_d50 is not None:
         raise InputError("criteria.d50_um", None, "must be given (or a known material) for the Sq criterion")
     if crit.density_reference == "tap_density" and crit.tap_density_g_cm3 is None:
         raise InputError("criteria.tap_density_g_cm3", None,
@@ -218,7 +252,6 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
     per_speed = {u: [p for p in pts if abs(p["speed_m_s"] - u) <= _TOL] for u in speeds}
     best_all_rho = max(p["density_mean_g_cm3_mean"] for p in pts)
     best_all_sd = min(p["density_sd_g_cm3_mean"] for p in pts)
-    sq_max = crit.sq_max_fraction_of_d50 * crit.d50_um
     for p in pts:
         group = per_speed[p["speed_m_s"]]
         if crit.density_reference == "best_overall" or len(group) < 2:
@@ -230,14 +263,21 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
             ref_rho = crit.tap_density_g_cm3
         rho_min = (1.0 - crit.density_tolerance_fraction) * ref_rho
         sd_max = ref_sd * (1.0 + crit.sd_tolerance_fraction) + crit.sd_tolerance_abs_g_cm3
+        sq_max = _sq_max_um(crit, p["layer_thickness_mm"])
+        bare_ok = True
+        if crit.max_bare_fraction is not None:
+            bare_ok = p["bare_fraction_mean"] <= crit.max_bare_fraction + _TOL
+        if crit.max_bare_patch_fraction is not None and "bare_patch_fraction_mean" in p:
+            bare_ok = bare_ok and p["bare_patch_fraction_mean"] <= crit.max_bare_patch_fraction + _TOL
         checks = {
             "density": p["density_mean_g_cm3_mean"] >= rho_min - _TOL,
             "uniformity": p["density_sd_g_cm3_mean"] <= sd_max + _TOL,
-            "surface": p["surface_sq_um_mean"] <= sq_max + _TOL,
-            "bare": p["bare_fraction_mean"] <= crit.max_bare_fraction + _TOL,
+            "surface": sq_max is None or p["surface_sq_um_mean"] <= sq_max + _TOL,
+            "bare": bare_ok,
         }
         p.update({"density_min_g_cm3": rho_min, "density_sd_max_g_cm3": sd_max, "surface_sq_max_um": sq_max,
-                  "bare_fraction_max": crit.max_bare_fraction, "checks": checks,
+                  "bare_fraction_max": crit.max_bare_fraction,
+                  "bare_patch_fraction_max": crit.max_bare_patch_fraction, "checks": checks,
                   "acceptable": all(checks.values())})
     acceptable = [[p["speed_m_s"], p["layer_thickness_mm"]] for p in pts if p["acceptable"]]
 
@@ -267,8 +307,7 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
             fails.append(f"t={p['layer_thickness_mm']:g} mm fails {'+'.join(bad)}")
         where = "anywhere in the table" if not acceptable else f"at u = {u_opt:g} m/s"
         reason = (f"no tested point passes the criteria {where}: " + "; ".join(fails)
-                  + f" (density >= {1 - crit.density_tolerance_fraction:g} x reference, "
-                    f"Sq <= {sq_max:.3g} um, bare <= {crit.max_bare_fraction:g})")
+                  + f" ({describe_criteria(crit)})")
     return {
         "material": material,
         "criteria": crit.model_dump(),
@@ -373,10 +412,7 @@ def plot_window(window: dict, path) -> str:
         ax.plot([window["speed_m_s"]], [window["optimal_thickness_mm"]], "*", ms=16, color="gold",
                 mec="k", label=f"optimal t = {window['optimal_thickness_mm']:g} mm")
     c = window["criteria"]
-    text = (f"density ≥ {1 - c['density_tolerance_fraction']:g} × {c['density_reference']} reference\n"
-            f"SD ≤ best × {1 + c['sd_tolerance_fraction']:g} + {c['sd_tolerance_abs_g_cm3']:g} g/cm³\n"
-            f"Sq ≤ {c['sq_max_fraction_of_d50']:g} × D50 = {c['sq_max_fraction_of_d50'] * c['d50_um']:.3g} µm\n"
-            f"bare fraction ≤ {c['max_bare_fraction']:g}\n"
+    text = describe_criteria(WindowCriteria.model_validate(c)).replace(", ", "\n") + "\n" + (
             "rejected by: d density, u uniformity, s surface, b bare")
     if window.get("reason"):
         text += "\nno acceptable point at the chosen speed"

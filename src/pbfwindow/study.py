@@ -22,12 +22,14 @@ from .io import read_toml
 
 class SpreadingSection(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    design: Literal["speed", "thickness", "both", "grid"] = "thickness"
+    design: Literal["speed", "thickness", "both", "grid"] = "both"
     seeds: int = Field(3, ge=1, le=100)
     speeds_m_s: Optional[list[float]] = None
     thicknesses_mm: Optional[list[float]] = None
     choose_speed_m_s: Optional[float] = None
     case: dict = Field(default_factory=dict)       # SpreadCase fields (bed, particles, ...)
+    engine: Literal["builtin", "lammps"] = "builtin"
+    lammps: dict = Field(default_factory=dict)     # ranks, launcher, executable, timeout_s
     criteria: dict = Field(default_factory=dict)   # spreading_window.WindowCriteria fields
 
 
@@ -39,6 +41,11 @@ class SinteringSection(BaseModel):
     calibration: Optional[str] = None
     fallback_layer_thickness_mm: float = Field(0.13, gt=0)
     haz_outer_C: Optional[float] = None
+    # also run the sweep on the spread layers themselves, mapped onto the thermal mesh
+    # (issue 7): the optimal layer and a poor one, windows side by side with the homogeneous bed
+    heterogeneous: bool = False
+    poor_layer: Optional[tuple[float, float]] = None  # (speed_m_s, thickness_mm); None: least dense layer
+    smoothing_mm: Optional[float] = Field(None, gt=0)  # mapping smoothing length; None: the layer's D50
 
 
 class MachineSection(BaseModel):
@@ -83,7 +90,8 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
     stage1 = run_spreading_study(case.material, design=sp.design, seeds=sp.seeds, speeds_m_s=sp.speeds_m_s,
                                  thicknesses_mm=sp.thicknesses_mm, case=sp.case, criteria=sp.criteria,
                                  choose_speed_m_s=sp.choose_speed_m_s, out_dir=inside(root, "spreading"),
-                                 scheduler=scheduler, workers=workers, progress=progress)
+                                 scheduler=scheduler, workers=workers, progress=progress,
+                                 engine=sp.engine, lammps=sp.lammps)
     win1 = stage1["window"]
     notes = []
     t_opt = win1.get("optimal_thickness_mm")
@@ -114,6 +122,9 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
         except InputError as exc:  # e.g. no window at this thickness: report it, do not crash
             stage2[name] = {"porosity": porosity, "error": str(exc)}
             notes.append(f"Sintering ({name} porosity {porosity:.3f}): {exc}")
+    hetero = {}
+    if case.sintering.heterogeneous:
+        hetero = _heterogeneous_stage(case, mat, stage1["rows"], win1, root, progress, notes)
     study = {
         "software": f"pbfwindow {__version__}",
         "case": case.model_dump(),
@@ -123,6 +134,7 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
         "layer_thickness_mm": t_opt,
         "packing_fraction": pf,
         "sintering": stage2,
+        "heterogeneous": hetero,
         "notes": notes,
         "wall_s": time.perf_counter() - t0,
     }
@@ -130,3 +142,71 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
     study["files"] = {"report_html": str(write_report(study, inside(root, "report.html")))}
     study["files"]["study_json"] = str(write_json(inside(root, "study.json"), study))
     return study
+
+
+def pick_layers(rows: list[dict], window: dict, poor: tuple[float, float] | None = None) -> dict:
+    """The spread layers to sinter as mapped beds: {"optimal": row, "poor": row} (seed 0 first).
+
+    optimal: the optimal (speed, thickness) of the spreading window (absent if none);
+    poor: the given (speed, thickness), else the study's least dense layer.
+    """
+    def at(u, t):
+        hits = [r for r in rows if abs(r["speed_m_s"] - u) < 1e-9 and abs(r["layer_thickness_mm"] - t) < 1e-9]
+        return min(hits, key=lambda r: r["seed"]) if hits else None
+
+    out = {}
+    if window.get("optimal_thickness_mm") is not None:
+        r = at(window["speed_m_s"], window["optimal_thickness_mm"])
+        if r is not None:
+            out["optimal"] = r
+    if poor is not None:
+        r = at(float(poor[0]), float(poor[1]))
+        if r is None:
+            raise InputError("sintering.poor_layer", list(poor), "is not a (speed_m_s, thickness_mm) point of "
+                             "the spreading study")
+        out["poor"] = r
+    elif rows:
+        out["poor"] = min(rows, key=lambda r: r["density_mean_g_cm3"])
+    return out
+
+
+def _track_spread(rows: list[dict]) -> dict:
+    """Means over the sweep of the along-track spread of the melt pool."""
+    import numpy as np
+    keys = ("depth_sd_mm", "width_sd_mm", "lack_of_fusion_fraction", "over_sintering_fraction")
+    return {f"mean_{k}": float(np.mean([float(r[k]) for r in rows])) for k in keys if rows and k in rows[0]}
+
+
+def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes) -> dict:
+    """Sinter sweeps on the mapped spread layers (optimal and poor), each with its own window."""
+    from pathlib import Path
+
+    from .io import inside, read_csv
+    from .sinter import SinterSettings, run_sinter
+    out = {}
+    sm = None if case.sintering.smoothing_mm is None else case.sintering.smoothing_mm * 1e-3
+    for name, r in pick_layers(rows, win1, case.sintering.poor_layer).items():
+        state = Path(r["run_dir"]) / "layer.npz"
+        layer = {"speed_m_s": r["speed_m_s"], "layer_thickness_mm": r["layer_thickness_mm"], "seed": r["seed"],
+                 "packing_fraction": r["packing_fraction"], "density_mean_g_cm3": r["density_mean_g_cm3"],
+                 "density_sd_g_cm3": r["density_sd_g_cm3"], "state": str(state)}
+        porosity = 1.0 - float(r["packing_fraction"])   # the layer's own mean: only heterogeneity differs
+        s = SinterSettings(layer_thickness_m=r["layer_thickness_mm"] * 1e-3, mesh=case.sintering.mesh,
+                           porosity=porosity, haz_outer_C=case.sintering.haz_outer_C)
+        d = inside(root, f"sintering_layer_{name}")
+        entry = {"layer": layer, "porosity": porosity}
+        try:
+            res = run_sinter(mat, points=case.sintering.points, settings=s, out_dir=d,
+                             machine=case.machine.model_dump(), scheduler=None, progress=progress,
+                             layer_state=state, smoothing_m=sm)
+            entry.update(window=res["window"], rows=res["rows"], wall_s=res["wall_s"],
+                         files={k: str(v) for k, v in res["files"].items()})
+        except InputError as exc:   # no window on this layer: keep its melt pools, say why
+            entry["error"] = str(exc)
+            csv = Path(d) / "melt_pools.csv"
+            entry["rows"] = read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []
+            notes.append(f"Mapped {name} layer (u = {r['speed_m_s']:g} m/s, t = {r['layer_thickness_mm']:g} mm): "
+                         f"{exc}")
+        entry["track_spread"] = _track_spread(entry["rows"])
+        out[name] = entry
+    return out

@@ -40,10 +40,24 @@ def test_sinter_end_to_end(tmp_path, capsys):
     assert sorted(p.stat().st_mtime_ns for p in (out / "points").iterdir()) == stored
 
 
-def test_demo_runs(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "demo"), "--quiet"]) == 0
+def test_demo_sintering_only_runs(tmp_path, capsys):
+    assert main(["demo", "--sintering-only", "--out", str(tmp_path / "demo"), "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "contour" in text and "interior" in text and "window.png" in text
+
+
+def test_demo_case_is_a_real_reduced_study():
+    """The packaged demo case is a real (reduced) study: DEM spreading of PEEK at several
+    thicknesses with a dosed pile, then sintering, with the mapped layers."""
+    from pbfwindow.commands.demo import demo_case
+    from pbfwindow.dem import SpreadCase
+    from pbfwindow.spreading_study import design_points
+    case = demo_case()
+    assert case.material == "peek" and case.sintering.heterogeneous
+    pts = design_points(case.spreading.design, case.spreading.speeds_m_s, case.spreading.thicknesses_mm)
+    assert len(pts) >= 3 and len({t for _, t in pts}) == len(pts)
+    c = SpreadCase.build(**case.spreading.case, layer_thickness_m=pts[0][1] * 1e-3)
+    assert c.dose_factor is not None and c.bed_length_m >= 0.5e-3
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -127,3 +127,28 @@ def test_cli_runs_from_case_file(tmp_path):
     assert rc == 0
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["steps"] == 2000 and s["particles"] == 60 and not s["complete"]
+
+
+def test_dose_factor_sizes_the_pile_to_the_layer():
+    """Pile mass = dose x rho_tap x t x travel x width, so it doubles with t (and with dose)."""
+    import numpy as _np
+    from pbfwindow.dem.params import load_dem
+    from pbfwindow.dem.spread import make_powder
+    from pbfwindow.materials import load_material
+    dem = load_dem("peek")
+    rho_tap = load_material("peek").powder.tap_density_kg_m3
+
+    def mass(**kw):
+        case = SpreadCase.build(bed_length_m=1.0e-3, bed_width_m=0.3e-3, **kw)
+        bodies = make_powder(case, dem, _np.random.default_rng(0))
+        m = sum(4 / 3 * _np.pi * float(b[1][0]) ** 3 * b[3] for b in bodies)
+        return m, case.dosed_mass_kg(rho_tap)
+
+    m1, want1 = mass(dose_factor=1.5, layer_thickness_m=0.1e-3)
+    m2, want2 = mass(dose_factor=1.5, layer_thickness_m=0.2e-3)
+    assert want2 == pytest.approx(2 * want1, rel=1e-12)
+    assert want1 == pytest.approx(1.5 * rho_tap * 0.1e-3 * 1.0e-3 * 0.3e-3, rel=1e-12)
+    # sampled particles reach the target mass to within one coarse particle
+    assert m1 == pytest.approx(want1, rel=0.03) and m2 == pytest.approx(want2, rel=0.02)
+    with pytest.raises(InputError):
+        SpreadCase.build(dose_factor=1.5, powder_mass_kg=1e-8)

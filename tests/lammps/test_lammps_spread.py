@@ -57,3 +57,26 @@ def test_same_case_in_both_engines(tmp_path, coarse, lmp):
     # the same pile, the same laws: the tiny layer agrees in mean density (not a statistical test)
     assert q_l.density_mean_kg_m3 == pytest.approx(q_b.density_mean_kg_m3, rel=0.15)
     assert layer.n == own.layer.n
+
+
+def test_spreading_study_on_lammps(tmp_path, coarse, lmp):
+    """`study --engine lammps`: every point spread by LAMMPS, read back into the same rows."""
+    from pbfwindow.spreading_study import run_spreading_study
+    case = {k: v for k, v in coarse.model_dump().items()
+            if k not in ("material", "speed_m_s", "layer_thickness_m", "seed")}
+    res = run_spreading_study(coarse.material, design="thickness", seeds=1, speeds_m_s=[0.4],
+                              thicknesses_mm=[0.35], case=case, out_dir=tmp_path, scheduler=None,
+                              progress=False, engine="lammps", lammps={"executable": lmp.path})
+    assert not res["failed"] and len(res["rows"]) == 1
+    row = res["rows"][0]
+    assert row["engine"] == "lammps" and 0 < row["packing_fraction"] < 0.74
+    assert ParticleState.load(tmp_path / "runs" / "coarse-peek_u0.4_t0.35_s0" / "layer.npz").complete
+
+
+def test_study_engine_lammps_without_lammps_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("PATH", str(tmp_path))           # no lmp anywhere
+    monkeypatch.delenv("PBFWINDOW_LAMMPS", raising=False)
+    assert main(["study", "--engine", "lammps", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "LAMMPS" in err and "pip install" in err
+    assert not (tmp_path / "o" / "study.json").exists()

@@ -110,6 +110,13 @@ def test_square_monolayer_surface_and_bare_fraction():
     h = np.where(X ** 2 + Y ** 2 < R * R, R + np.sqrt(np.clip(R * R - X ** 2 - Y ** 2, 0, None)), 0.0)
     assert s.sq_m == pytest.approx(h.std(), rel=0.01)
     assert s.peak_to_valley_m == pytest.approx(2 * R, rel=1e-3)
+    # the gaps between four touching spheres hold a disc of radius (sqrt 2 - 1) R only:
+    # see-through, but no bare patch where a (median, 2R) particle would fit
+    assert s.patch_diameter_m == pytest.approx(2 * R)
+    assert s.bare_patch_fraction == 0.0
+    q_small = analyze_layer(st, None, region=(10 * A, 30 * A, 0, 10 * A), height_map_step_m=R / 20,
+                            bare_tolerance_m=1e-9, patch_diameter_m=0.6 * R)
+    assert 0.0 < q_small.surface.bare_patch_fraction < s.bare_fraction
 
 
 def test_bare_strip_is_measured():
@@ -125,6 +132,8 @@ def test_bare_strip_is_measured():
     # gap between the surfaces of columns 24 and 35: from 25r to 34r, minus nothing where
     # |x - 24r| < r or |x - 35r| < r (those columns overlap in y so cover the full width)
     assert q.surface.bare_fraction == pytest.approx((34 - 25) * r / (40 * r), abs=0.01)
+    # a strip 9 r wide across the periodic width holds a disc of 2 r: it is all one patch
+    assert q.surface.bare_patch_fraction == pytest.approx(q.surface.bare_fraction, rel=0.01)  # scalloped edges
 
 
 def test_roughness_of_an_analytic_tilted_wavy_surface():

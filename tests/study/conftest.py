@@ -30,4 +30,5 @@ def tiny_case():
 def loose_criteria():
     """Criteria every tiny test layer passes (the orchestration, not the physics, is tested)."""
     return {"density_tolerance_fraction": 0.99, "sd_tolerance_fraction": 100.0,
-            "sq_max_fraction_of_d50": 10.0, "max_bare_fraction": 1.0}
+            "sq_max_fraction_of_d50": 10.0, "sq_max_fraction_of_thickness": 100.0, "max_bare_fraction": 1.0,
+            "max_bare_patch_fraction": 1.0}

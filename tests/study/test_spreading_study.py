@@ -32,7 +32,7 @@ def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loos
     rows = list(csv.DictReader(open(tmp_path / "spreading.csv")))
     assert list(rows[0]) == ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
                              "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
-                             "particles", "wall_s"]
+                             "bare_patch_fraction", "particles", "wall_s", "time_step_s"]
     assert {r["seed"] for r in rows} == {"0", "1"}
     # different seeds give different layers, the same seed the same one
     by = {(r["layer_thickness_mm"], r["seed"]): float(r["density_mean_g_cm3"]) for r in rows}
@@ -61,7 +61,7 @@ def test_killed_study_resumes(tmp_path, coarse_material, tiny_case):
     case.write_text("".join(f"{k} = {v}\n" for k, v in tiny_case.items()))
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "pbfwindow.cli", "spreading-study", "--material", coarse_material,
-            "--speeds-m-s", "0.4", "--thicknesses-mm", "0.15", "0.2", "0.25", "--seeds", "1",
+            "--design", "thickness", "--speeds-m-s", "0.4", "--thicknesses-mm", "0.15", "0.2", "0.25", "--seeds", "1",
             "--case", str(case), "--scheduler", "none", "--out", str(out), "--quiet"]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
@@ -93,3 +93,32 @@ def test_two_dask_workers(tmp_path, coarse_material, tiny_case, loose_criteria):
     # the same inputs give the same layers whether run on Dask workers or in process
     assert [r["density_mean_g_cm3"] for r in res["rows"]] == pytest.approx(
         [r["density_mean_g_cm3"] for r in local["rows"]], rel=1e-9)
+
+
+def test_blow_up_is_retried_at_half_the_step_then_reported(tmp_path, monkeypatch, coarse_material, tiny_case):
+    from pbfwindow import dem as dem_pkg
+    from pbfwindow.dem.engine import BlowUpError
+    from pbfwindow.spreading_study import spread_and_analyze
+    from pbfwindow.sweep import PointFailed
+    real = dem_pkg.spread
+    safeties = []
+
+    def flaky(case, run_dir, **kw):
+        safeties.append(case.time_step_safety)
+        if len(safeties) == 1:
+            raise BlowUpError("time_step_s", 1.6e-8, "overlap 0.5 R")
+        return real(case, run_dir, **kw)
+
+    monkeypatch.setattr(dem_pkg, "spread", flaky)
+    case = dict(tiny_case, material=coarse_material, speed_m_s=0.4, layer_thickness_m=0.2e-3, seed=0)
+    row = spread_and_analyze({"case": case, "run_dir": str(tmp_path / "run"), "threads": 1})
+    assert safeties == [0.3, 0.15]
+    assert row["retries"] == 1 and row["run_dir"].endswith("run_dt2")
+    assert row["density_mean_g_cm3"] > 0
+
+    def always(case, run_dir, **kw):
+        raise BlowUpError("time_step_s", 1.6e-8, "speed 1e3 m/s")
+
+    monkeypatch.setattr(dem_pkg, "spread", always)
+    with pytest.raises(PointFailed, match="safety 0.075"):
+        spread_and_analyze({"case": case, "run_dir": str(tmp_path / "run2"), "threads": 1})

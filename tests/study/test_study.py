@@ -55,3 +55,24 @@ def test_example_case_is_valid():
     assert case.material == "peek" and case.spreading.seeds >= 1
     from pbfwindow.dem import SpreadCase
     SpreadCase.build(**case.spreading.case)   # every spreading field is a real SpreadCase field
+
+
+def test_study_heterogeneous_layers_side_by_side(tmp_path, coarse_material, tiny_case, loose_criteria):
+    """--heterogeneous: the optimal and the least dense spread layers are mapped and swept too."""
+    case = _case(coarse_material, tiny_case, loose_criteria, heterogeneous=True, porosity="measured")
+    study = run_study(case, tmp_path, scheduler=None, progress=False)
+    het = study["heterogeneous"]
+    assert set(het) == {"optimal", "poor"}
+    rows = study["spreading"]["rows"]
+    assert het["optimal"]["layer"]["layer_thickness_mm"] == pytest.approx(study["layer_thickness_mm"])
+    assert het["poor"]["layer"]["density_mean_g_cm3"] == pytest.approx(min(r["density_mean_g_cm3"] for r in rows))
+    for h in het.values():
+        assert h["porosity"] == pytest.approx(1 - h["layer"]["packing_fraction"])
+        assert len(h["rows"]) == 10 and "depth_sd_mm" in h["rows"][0]
+        assert 0.0 <= h["track_spread"]["mean_lack_of_fusion_fraction"] <= 1.0
+        assert ("window" in h) != ("error" in h)
+    html = (tmp_path / "report.html").read_text()
+    assert "mapped optimal layer" in html and "mapped poor layer" in html
+    with pytest.raises(InputError, match="poor_layer"):
+        from pbfwindow.study import pick_layers
+        pick_layers(rows, study["spreading"]["window"], poor=(0.9, 0.15))

@@ -56,7 +56,8 @@ def run(args) -> int:
     print(f"density {d['density_mean_g_cm3']:.4f} ± {d['density_sd_g_cm3']:.4f} g/cm3 (SD), "
           f"packing fraction {d['packing_fraction']:.4f}{tap}")
     print(f"surface Sa {s['sa_um']:.2f} µm, Sq {s['sq_um']:.2f} µm, peak-to-valley "
-          f"{s['peak_to_valley_um']:.1f} µm, bare {100 * s['bare_fraction']:.2f} %")
+          f"{s['peak_to_valley_um']:.1f} µm, see-through {100 * s['bare_fraction']:.2f} %, "
+          f"bare patches {100 * s['bare_patch_fraction']:.2f} %")
     for w in q.warnings:
         print(f"warning: {w}")
     print(f"wrote {files['json']} and {len(files) - 1} pictures")

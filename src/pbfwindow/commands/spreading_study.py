@@ -9,7 +9,7 @@ ORDER = 15
 
 def add_arguments(p):
     p.add_argument("--material", default="peek", help="peek, peek-cf30, peek-cf50 or a TOML file")
-    p.add_argument("--design", default="thickness", choices=["speed", "thickness", "both", "grid"],
+    p.add_argument("--design", default="both", choices=["speed", "thickness", "both", "grid"],
                    help="speed study at t = 0.12 mm, thickness study at u = 0.2 m/s, both, or the full grid")
     p.add_argument("--seeds", type=int, default=3, help="seeds per point (default 3)")
     p.add_argument("--speeds-m-s", type=float, nargs="+", help="override the speeds")

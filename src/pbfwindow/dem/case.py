@@ -29,6 +29,9 @@ class SpreadCase(BaseModel):
     bed_width_m: float = Field(0.5e-3, gt=0)
     particles: int = Field(3000, ge=1, le=5_000_000)   # pile particles of the sphere species
     powder_mass_kg: Optional[float] = Field(None, gt=0)  # overrides `particles` if set
+    # powder dose / layer volume at tap density (overrides `particles`): the pile
+    # grows with t x travel x width, as a machine's dosing does
+    dose_factor: Optional[float] = Field(None, gt=0, le=20)
     seed: int = Field(0, ge=0)
     base: Literal["particles", "wall"] = "particles"
     base_thickness_m: float = Field(0.06e-3, gt=0)     # fixed particle base height (z <= this)
@@ -51,6 +54,8 @@ class SpreadCase(BaseModel):
         if self.layer_thickness_m >= 0.5 * self.roller_diameter_m:
             raise ValueError(f"layer_thickness_m {self.layer_thickness_m} must be well below "
                              f"the roller radius {0.5 * self.roller_diameter_m}")
+        if self.dose_factor is not None and self.powder_mass_kg is not None:
+            raise ValueError("give dose_factor or powder_mass_kg, not both")
         lo, hi = self.psd_truncation
         if not (0 < lo < 0.1 and 0.9 < hi < 1):
             raise ValueError(f"psd_truncation {self.psd_truncation} needs 0 < lo < 0.1, 0.9 < hi < 1")
@@ -81,3 +86,15 @@ class SpreadCase(BaseModel):
     @property
     def roller_radius_m(self) -> float:
         return 0.5 * self.roller_diameter_m
+
+    @property
+    def travel_m(self) -> float:
+        """Distance the roller axis travels while spreading."""
+        return self.spread_distance_m if self.spread_distance_m is not None else self.bed_length_m
+
+    def dosed_mass_kg(self, tap_density_kg_m3: float) -> Optional[float]:
+        """Pile mass from the dose factor: dose x rho_tap x t x travel x width (None if unset)."""
+        if self.dose_factor is None:
+            return None
+        return (self.dose_factor * tap_density_kg_m3 * self.layer_thickness_m * self.travel_m
+                * self.bed_width_m)

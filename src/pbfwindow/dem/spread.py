@@ -67,7 +67,10 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
     """
     psds = _species_psds(case, dem)
     sph = [k for k, s in enumerate(dem.species) if s.shape == "sphere"]
-    if case.powder_mass_kg is not None:
+    if case.dose_factor is not None:
+        from ..materials import load_material
+        total = case.dosed_mass_kg(load_material(case.material).powder.tap_density_kg_m3)
+    elif case.powder_mass_kg is not None:
         total = case.powder_mass_kg
     else:
         if not sph:
@@ -81,7 +84,8 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
     bodies = []
     cg = case.fibre_coarse_grain
     order = list(range(len(dem.species)))
-    if case.powder_mass_kg is None:       # the counted species first: its realised mass
+    counted = case.powder_mass_kg is None and case.dose_factor is None
+    if counted:                           # the counted species first: its realised mass
         order.remove(sph[0])              # sets the others' (exact blend fractions)
         order.insert(0, sph[0])
     for k in order:
@@ -90,7 +94,7 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
         if mass_k <= 0:
             continue
         if s.shape == "sphere":
-            first = case.powder_mass_kg is None and k == sph[0]
+            first = counted and k == sph[0]
             n = case.particles if first else \
                 max(1, int(round(mass_k / (s.density_kg_m3 * psd.mean_volume_m3()))))
             d_s = psd.sample(n, rng)
@@ -381,7 +385,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
         step_sphere_wall = 0.0
     dt = setup.dt
     n_settle = int(round(case.settle_time_s / dt))
-    travel = case.spread_distance_m if case.spread_distance_m is not None else case.bed_length_m
+    travel = case.travel_m
     n_spread = max(1, int(round(travel / case.speed_m_s / dt)))
     n_final = int(round(case.final_settle_time_s / dt))
     n_total = n_settle + n_spread + n_final

@@ -36,6 +36,10 @@ Definitions (reported with every result):
   |residual|, Sq = RMS residual, peak-to-valley = max - min residual.  A cell is
   bare (apparent pore: no new powder above the base) when its height is at most
   z_lo + `bare_tolerance_m` (default 1/10 of the median layer sphere radius).
+  Any random packing has such see-through gaps between neighbours; a *defect*
+  is a bare patch a particle would fit in: `bare_patch_fraction` is the area of
+  the bare cells' morphological opening with a disc of the layer's volume-median
+  diameter (D50, `patch_diameter_m` to set another).
 """
 
 from __future__ import annotations
@@ -63,6 +67,8 @@ DEFINITIONS = {
     "surface": "height map of the highest layer-sphere point per grid cell (z_lo where none); "
                "least-squares plane removed; Sa = mean |dev|, Sq = RMS dev, peak_to_valley = max - min",
     "bare_fraction": "fraction of grid cells with height <= z_lo + bare_tolerance",
+    "bare_patch_fraction": "fraction of the area in bare patches that hold a disc of the layer's "
+                           "volume-median diameter (morphological opening of the bare cells)",
 }
 
 
@@ -98,6 +104,8 @@ class SurfaceProfile:
     step_m: float
     bare_tolerance_m: float
     plane_slope: tuple[float, float]       # dz/dx, dz/dy of the fitted plane
+    bare_patch_fraction: float = 0.0       # bare area in patches that hold a disc of patch_diameter
+    patch_diameter_m: float = 0.0
 
     def to_dict(self) -> dict:
         return {
@@ -108,6 +116,8 @@ class SurfaceProfile:
             "grid_step_um": self.step_m * 1e6,
             "bare_tolerance_um": self.bare_tolerance_m * 1e6,
             "plane_slope_dz_dx": self.plane_slope[0], "plane_slope_dz_dy": self.plane_slope[1],
+            "bare_patch_fraction": self.bare_patch_fraction,
+            "patch_diameter_um": self.patch_diameter_m * 1e6,
         }
 
 
@@ -209,6 +219,33 @@ def species_solid_density(state: ParticleState, material=None) -> np.ndarray:
     return out
 
 
+def volume_median_diameter(radii_m) -> float:
+    """D50 by volume of a set of spheres (what laser diffraction reports)."""
+    r = np.sort(np.asarray(radii_m, float))
+    if r.size == 0:
+        return 0.0
+    c = np.cumsum(r**3)
+    return float(2.0 * r[min(int(np.searchsorted(c, 0.5 * c[-1])), r.size - 1)])
+
+
+def bare_patches(bare, step_m: float, diameter_m: float, periodic_y: bool) -> np.ndarray:
+    """The part of a bare mask (nx, ny) made of patches that hold a disc of diameter_m.
+
+    Morphological opening with that disc: gaps between neighbouring particles, which
+    any random packing has, are not a defect; a hole where a median particle would
+    fit is.  y wraps when the bed is periodic; x edges are extended.
+    """
+    from scipy import ndimage
+    rr = int(round(0.5 * diameter_m / step_m))
+    if rr < 1:
+        return np.asarray(bare, bool).copy()
+    yy, xx = np.mgrid[-rr:rr + 1, -rr:rr + 1]
+    disc = xx**2 + yy**2 <= rr * rr
+    pad = np.pad(np.asarray(bare, bool), ((rr, rr), (0, 0)), mode="edge")
+    pad = np.pad(pad, ((0, 0), (rr, rr)), mode="wrap" if periodic_y else "edge")
+    return ndimage.binary_opening(pad, structure=disc)[rr:-rr, rr:-rr]
+
+
 def surface_roughness(x_m, y_m, heights_m):
     """Sa, Sq, peak-to-valley (m) and the plane slopes of a height map heights[nx, ny].
 
@@ -286,7 +323,7 @@ def central_region(state: ParticleState, margin_fraction: float = 0.2):
 
 def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 3),
                   height_map_step_m=None, margin_fraction: float = 0.2,
-                  bare_tolerance_m=None) -> LayerQuality:
+                  bare_tolerance_m=None, patch_diameter_m=None) -> LayerQuality:
     """Density, uniformity and surface profile of a spread layer (METHOD 2.3).
 
     material: a Material, a key/path, or None (then meta 'material' if present).
@@ -361,8 +398,15 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
     hx, hy, hm = height_map(pos[layer], r_layer, (x0, x1), (y0, y1), step, z_lo, period)
     hm = np.maximum(hm, z_lo)
     sa, sq, pv, slope = surface_roughness(hx, hy, hm)
-    surface = SurfaceProfile(sa, sq, pv, float(np.mean(hm <= z_lo + tol)), float(hm.mean() - z_lo),
-                             float(hx[1] - hx[0]) if len(hx) > 1 else step, tol, slope)
+    bare = hm <= z_lo + tol
+    d_patch = volume_median_diameter(r_layer) if patch_diameter_m is None else float(patch_diameter_m)
+    if not (d_patch >= 0 and math.isfinite(d_patch)):
+        raise InputError("patch_diameter_m", patch_diameter_m, "must be a finite number >= 0")
+    cell = float(hx[1] - hx[0]) if len(hx) > 1 else step
+    full_width = period > 0 and (y1 - y0) >= period * (1 - 1e-9)
+    patches = bare_patches(bare, cell, d_patch, full_width) if bare.any() else bare
+    surface = SurfaceProfile(sa, sq, pv, float(np.mean(bare)), float(hm.mean() - z_lo),
+                             cell, tol, slope, float(np.mean(patches)), d_patch)
     tap = float(mat.powder.tap_density_kg_m3) if mat is not None else None
     warn = [mat_warning] if mat_warning else []
     if pf > 0.7405:
