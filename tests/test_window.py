@@ -378,3 +378,26 @@ def test_plots_are_written_atomically(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fits.png", "window.png"]   # no temp files left
     with pytest.raises(InputError, match=r"\.png"):
         plot_window(win, tmp_path / "window.pdf")
+
+
+def test_risk_window_cuts_the_mean_window_by_the_along_track_fractions():
+    """Tracks whose mean pool is in the window but which leave stretches unfused or
+    over-sintered narrow the window to the energy densities where every track is safe."""
+    from pbfwindow.window import risk_window
+    E = np.linspace(0.003, 0.03, 10)
+    rows = synthetic_rows(E=E)
+    ref = analytic()
+    for r in rows:       # window [0.0091, 0.0198]; unfused stretches up to E[2], over-sintered from E[6]
+        r["lack_of_fusion_fraction"] = 0.3 if r["energy_density_J_mm2"] <= E[2] + 1e-12 else 0.0
+        r["over_sintering_fraction"] = 0.2 if r["energy_density_J_mm2"] >= E[6] - 1e-12 else 0.01
+    win = window_from_melt_pools(rows, layer_thickness_mm=T)
+    risk = win["risk"]
+    assert risk["energy_density_lack_of_fusion_ok_from_J_mm2"] == pytest.approx(E[3])
+    assert risk["energy_density_over_sintering_ok_to_J_mm2"] == pytest.approx(E[5])
+    assert ref["lo"] < E[3] < E[5] < ref["hi"]
+    assert risk["energy_density_min_J_mm2"] == pytest.approx(E[3])
+    assert risk["energy_density_max_J_mm2"] == pytest.approx(E[5])
+    assert not risk["empty"] and not risk["contour_inside"]   # the contour sits at the mean window's top
+    # a stricter allowance: nothing is safe; rows without fractions give no risk block
+    assert risk_window(rows, win, max_over_sintering=0.001)["empty"]
+    assert "risk" not in window_from_melt_pools(synthetic_rows(E=E), layer_thickness_mm=T)

@@ -111,9 +111,13 @@ def write_report(study: dict, path) -> Path:
 def _window_cells(w: dict | None) -> dict:
     if not w:
         return {"window E_P (J/mm²)": "none", "contour E_P (J/mm²)": "", "interior E_P (J/mm²)": "",
-                "max hatch (mm)": ""}
+                "max hatch (mm)": "", "window by risk E_P (J/mm²)": ""}
     c, i, ww = w["contour"], w["interior"], w["window"]
+    risk = w.get("risk")
+    rtext = "" if risk is None else ("none" if risk["empty"] else
+                                     f"{risk['energy_density_min_J_mm2']:.5f} – {risk['energy_density_max_J_mm2']:.5f}")
     return {"window E_P (J/mm²)": f"{ww['energy_density_min_J_mm2']:.5f} – {ww['energy_density_max_J_mm2']:.5f}",
+            "window by risk E_P (J/mm²)": rtext,
             "contour E_P (J/mm²)": f"{c['energy_density_J_mm2']:.5f}",
             "interior E_P (J/mm²)": f"{i['energy_density_J_mm2']:.5f}", "max hatch (mm)": f"{i['max_hatch_mm']:.3f}"}
 
@@ -123,7 +127,9 @@ def _heterogeneous_section(study: dict) -> str:
     parts = ["<h2>Stage 2 on the spread layers themselves (mapped beds)</h2>",
              "<p>Each layer's particle state is mapped onto the thermal mesh (local solid fraction, "
              "conductivity, heat capacity and attenuation); the reference porosity is the layer's own mean, "
-             "so the difference from the homogeneous bed is the heterogeneity alone.</p>"]
+             "so the difference from the homogeneous bed is the heterogeneity alone. The window by risk keeps "
+             "the energy densities where every swept track has at most 5 % of its length unfused (d &lt; t) "
+             "and at most 5 % over-sintered (d &gt; 2t).</p>"]
     side = []
     for name, s2 in study["sintering"].items():
         side.append({"bed": f"homogeneous ({name} porosity {s2['porosity']:.3f})",
@@ -135,8 +141,8 @@ def _heterogeneous_section(study: dict) -> str:
                      "layer (u m/s, t mm)": f"{lay['speed_m_s']:g}, {lay['layer_thickness_mm']:g}",
                      **_window_cells(h.get("window")),
                      **{k: v for k, v in h.get("track_spread", {}).items()}})
-    cols = ["bed", "layer (u m/s, t mm)", "window E_P (J/mm²)", "contour E_P (J/mm²)", "interior E_P (J/mm²)",
-            "max hatch (mm)", "mean_depth_sd_mm", "mean_lack_of_fusion_fraction", "mean_over_sintering_fraction"]
+    cols = ["bed", "layer (u m/s, t mm)", "window E_P (J/mm²)", "window by risk E_P (J/mm²)",
+            "contour E_P (J/mm²)", "interior E_P (J/mm²)", "max hatch (mm)", "mean_depth_sd_mm", "mean_lack_of_fusion_fraction", "mean_over_sintering_fraction"]
     parts.append(_table(side, cols))
     for name, h in study["heterogeneous"].items():
         parts.append(f"<h3>Mapped {html.escape(name)} layer: melt pools along the track</h3>")

@@ -24,6 +24,8 @@ DEFAULT_DOSE_FACTOR = 1.5
 #: design x 3 seeds fits in an hour on 2 cores; a wider bed goes to LAMMPS
 STUDY_BED = {"bed_length_m": 1.2e-3, "bed_width_m": 0.3e-3, "settle_time_s": 0.5e-3,
              "final_settle_time_s": 0.1e-3, "snapshots": 0}
+#: bumped when the layer metrics change: stored rows are re-analysed, DEM is not rerun
+LAYER_ANALYSIS_VERSION = 2
 #: a run that blows up is retried this many times, each at half the time step
 BLOWUP_RETRIES = 2
 THICKNESS_STUDY_SPEED_M_S = 0.2
@@ -113,18 +115,43 @@ def _spread_lammps(task: dict):
     return case, res
 
 
-def _row(layer, summary: dict, case, t0: float, run_dir, retries: int) -> dict:
-    """The spreading.csv row of a finished run (plain data)."""
+def layer_metrics(layer, material: str) -> dict:
+    """The layer-quality columns of a spreading.csv row."""
     from .layer import analyze_layer
     from .materials import load_material
-    q = analyze_layer(layer, load_material(case.material))
-    d = q.to_dict()
+    d = analyze_layer(layer, load_material(material)).to_dict()
     surf = d["surface"]
-    return {"material": case.material, "speed_m_s": case.speed_m_s,
-            "layer_thickness_mm": case.layer_thickness_m * 1e3, "seed": case.seed,
-            "density_mean_g_cm3": d["density_mean_g_cm3"], "density_sd_g_cm3": d["density_sd_g_cm3"],
+    return {"density_mean_g_cm3": d["density_mean_g_cm3"], "density_sd_g_cm3": d["density_sd_g_cm3"],
             "packing_fraction": d["packing_fraction"], "surface_sq_um": surf["sq_um"],
             "bare_fraction": surf["bare_fraction"], "bare_patch_fraction": surf["bare_patch_fraction"],
+            "analysis_version": LAYER_ANALYSIS_VERSION}
+
+
+def current_row(row: dict) -> dict:
+    """A stored row with its layer metrics redone from layer.npz if an older analysis made them.
+
+    The DEM run is what is expensive and what the point store keeps; the analysis
+    is cheap, so a changed analysis never reruns DEM.
+    """
+    if row.get("analysis_version") == LAYER_ANALYSIS_VERSION:
+        return row
+    from pathlib import Path
+
+    from .state import ParticleState
+    from .io import read_json
+    run = Path(row["run_dir"])
+    layer = ParticleState.load(run / "layer.npz")
+    out = dict(row, **layer_metrics(layer, row["material"]))
+    if "time_step_s" not in out:   # rows stored before the column existed
+        out["time_step_s"] = float(read_json(run / "summary.json")["time_step_s"])
+    return out
+
+
+def _row(layer, summary: dict, case, t0: float, run_dir, retries: int) -> dict:
+    """The spreading.csv row of a finished run (plain data)."""
+    return {"material": case.material, "speed_m_s": case.speed_m_s,
+            "layer_thickness_mm": case.layer_thickness_m * 1e3, "seed": case.seed,
+            **layer_metrics(layer, case.material),
             "particles": int(summary["particles"]),
             "wall_s": time.perf_counter() - t0, "run_dir": str(run_dir),
             "time_step_s": float(summary["time_step_s"]), "retries": retries,
@@ -177,7 +204,7 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
     t0 = time.perf_counter()
     out = run_points(spread_and_analyze, tasks, inside(root, "points"), scheduler=scheduler,
                      workers=workers, progress=progress, desc=f"spreading {mat.key}")
-    rows = [r for r in out.results if r is not None]
+    rows = [current_row(r) for r in out.results if r is not None]
     failed = [{"case": t["case"], "error": e} for t, e in out.failed]
     files = {}
     if rows:

@@ -451,11 +451,59 @@ def swept_range(rows, *, spot_diameter_mm: float = SPOT_DIAMETER_MM) -> tuple[fl
     return float(e.min()), float(e.max())
 
 
+RISK_MAX_FRACTION = 0.05   # default: at most 5 % of a track not fused through / over-sintered
+
+
+def risk_window(rows, window: dict, *, max_lack_of_fusion: float = RISK_MAX_FRACTION,
+                max_over_sintering: float = RISK_MAX_FRACTION,
+                spot_diameter_mm: float = SPOT_DIAMETER_MM) -> dict | None:
+    """The window judged by risk along the track, not by the mean pool (issue 7).
+
+    On a heterogeneous bed the depth varies along a track, so a mean depth inside
+    t < d < 2t can still leave stretches unfused (d < t) or over-sintered (d > 2t).
+    From the swept tracks' fractions (columns lack_of_fusion_fraction,
+    over_sintering_fraction): E_lof = the lowest swept E_P from which on every swept
+    track keeps lack of fusion <= max_lack_of_fusion, E_over = the highest swept E_P
+    up to which every track keeps over-sintering <= max_over_sintering (envelopes:
+    conservative, no fit of a noisy fraction).  The risk window is the mean window
+    cut to [E_lof, E_over]; None when the rows carry no fractions.
+    """
+    cols = ("lack_of_fusion_fraction", "over_sintering_fraction")
+    if not rows or any(c not in r for r in rows for c in cols):
+        return None
+    e = np.array([energy_density_J_mm2(float(r["power_W"]), float(r["speed_mm_s"]), spot_diameter_mm)
+                  for r in rows])
+    lof = np.array([float(r[cols[0]]) for r in rows])
+    over = np.array([float(r[cols[1]]) for r in rows])
+    order = np.argsort(e)
+    e, lof, over = e[order], lof[order], over[order]
+    bad_lof = np.nonzero(lof > max_lack_of_fusion)[0]
+    e_lof = float(e[0]) if len(bad_lof) == 0 else (float(e[bad_lof[-1] + 1]) if bad_lof[-1] + 1 < len(e) else None)
+    bad_over = np.nonzero(over > max_over_sintering)[0]
+    e_over = float(e[-1]) if len(bad_over) == 0 else (float(e[bad_over[0] - 1]) if bad_over[0] > 0 else None)
+    w = window["window"]
+    lo = None if e_lof is None else max(w["energy_density_min_J_mm2"], e_lof)
+    hi = None if e_over is None else min(w["energy_density_max_J_mm2"], e_over)
+    ok = lo is not None and hi is not None and lo < hi
+
+    def inside(x):
+        return bool(ok and lo - 1e-12 <= x <= hi + 1e-12)
+
+    return {"max_lack_of_fusion_fraction": max_lack_of_fusion, "max_over_sintering_fraction": max_over_sintering,
+            "energy_density_lack_of_fusion_ok_from_J_mm2": e_lof,
+            "energy_density_over_sintering_ok_to_J_mm2": e_over,
+            "energy_density_min_J_mm2": lo if ok else None, "energy_density_max_J_mm2": hi if ok else None,
+            "empty": not ok,
+            "contour_inside": inside(window["contour"]["energy_density_J_mm2"]),
+            "interior_inside": inside(window["interior"]["energy_density_J_mm2"])}
+
+
 def window_from_melt_pools(rows, *, layer_thickness_mm: float, material="peek",
                            spot_diameter_mm: float = SPOT_DIAMETER_MM, **limits) -> dict:
     """fit_melt_pools + derive_window, with the SSR from the material and the swept
-    range from the rows.  `limits`: power_min_W, power_max_W, speed_min_mm_s,
-    speed_max_mm_s, extrapolate (see derive_window)."""
+    range from the rows, plus `risk` (risk_window) when the rows carry the along-track
+    fractions.  `limits`: power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s,
+    extrapolate (see derive_window)."""
     from .materials import Material, load_material
     mat = material if isinstance(material, Material) else load_material(material)
     fits = fit_melt_pools(rows, spot_diameter_mm=spot_diameter_mm)
@@ -463,6 +511,9 @@ def window_from_melt_pools(rows, *, layer_thickness_mm: float, material="peek",
                         swept_range_J_mm2=swept_range(rows, spot_diameter_mm=spot_diameter_mm),
                         spot_diameter_mm=spot_diameter_mm, **limits)
     win["material"] = mat.key
+    risk = risk_window(rows, win, spot_diameter_mm=spot_diameter_mm)
+    if risk is not None:
+        win["risk"] = risk
     if not isinstance(material, Material) and str(material).lower() != mat.key:
         win["material_file"] = str(Path(material).resolve())      # a user TOML
     return win

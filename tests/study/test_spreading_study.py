@@ -41,6 +41,12 @@ def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loos
     assert w["optimal_thickness_mm"] == pytest.approx(0.15) and w["speed_m_s"] == pytest.approx(0.4)
     assert w["criteria"]["max_bare_fraction"] == 1.0
     assert (tmp_path / "spreading_density_vs_thickness.png").is_file()
+    from pbfwindow.spreading_study import current_row
+    stale = dict(res["rows"][0], analysis_version=1, density_mean_g_cm3=0.0)
+    stale.pop("time_step_s")
+    fresh = current_row(stale)      # an older analysis is redone from layer.npz, DEM is not
+    assert fresh["density_mean_g_cm3"] == res["rows"][0]["density_mean_g_cm3"]
+    assert fresh["time_step_s"] == res["rows"][0]["time_step_s"]
     again = run_spreading_study(coarse_material, **kw)
     assert again["reused"] == 4
     assert [r["density_mean_g_cm3"] for r in again["rows"]] == [r["density_mean_g_cm3"] for r in res["rows"]]

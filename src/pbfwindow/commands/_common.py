@@ -58,5 +58,13 @@ def print_window(window, files=None):
     if i.get("power_W"):
         line += f"  (P = {i['power_W']:.1f} W at v = {i['speed_mm_s']:.0f} mm/s)"
     print(line)
+    risk = window.get("risk")
+    if risk is not None:
+        print("by risk (every track <= "
+              f"{100 * risk['max_lack_of_fusion_fraction']:g} % unfused, <= "
+              f"{100 * risk['max_over_sintering_fraction']:g} % over-sintered): "
+              + ("none" if risk["empty"] else f"E_P = {risk['energy_density_min_J_mm2']:.5f} .. "
+                                              f"{risk['energy_density_max_J_mm2']:.5f} J/mm2")
+              + f"; interior inside: {risk['interior_inside']}, contour inside: {risk['contour_inside']}")
     for k, v in (files or {}).items():
         print(f"  {k}: {v}")
