@@ -1,7 +1,7 @@
 """Wall time of the spreading study and its speed-up from 1 to 2 Dask workers (issue 4).
 
 Default: the same four PEEK spreading points (thickness study at 0.2 m/s, t = 0.10,
-0.12, 0.14, 0.15 mm, one seed, the study's dosed pile on a reduced 0.6 x 0.25 mm
+0.12, 0.14, 0.15 mm, one seed, the study's dosed pile on a reduced 0.5 x 0.2 mm
 bed) run by `run_spreading_study` on a Dask LocalCluster of 1 worker and then of 2
 workers (one numba thread each), each in a fresh folder so nothing is resumed.
 The baseline is the 1-worker run; the layers must be identical (same seeds).
@@ -46,7 +46,7 @@ def main(argv=None):
         return 0
 
     from pbfwindow.spreading_study import run_spreading_study
-    case = {"bed_length_m": 0.6e-3, "bed_width_m": 0.25e-3}
+    case = {"bed_length_m": 0.5e-3, "bed_width_m": 0.2e-3}
     kw = dict(design="thickness", seeds=1, thicknesses_mm=[0.10, 0.12, 0.14, 0.15], case=case, progress=False)
     out = {}
     for workers in (1, 2):

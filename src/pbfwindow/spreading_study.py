@@ -24,6 +24,9 @@ DEFAULT_DOSE_FACTOR = 1.5
 #: design x 3 seeds fits in an hour on 2 cores; a wider bed goes to LAMMPS
 STUDY_BED = {"bed_length_m": 1.2e-3, "bed_width_m": 0.3e-3, "settle_time_s": 0.5e-3,
              "final_settle_time_s": 0.1e-3, "snapshots": 0}
+#: blends: fibres coarse-grained 3x (docs/dem.md: a physical 30 wt% blend costs ~100x
+#: PEEK, c = 3 about 2x on the study bed); SpreadCase itself stays physical (c = 1)
+STUDY_FIBRE_COARSE_GRAIN = 3.0
 #: bumped when the layer metrics change: stored rows are re-analysed, DEM is not rerun
 LAYER_ANALYSIS_VERSION = 2
 #: a run that blows up is retried this many times, each at half the time step
@@ -158,6 +161,39 @@ def _row(layer, summary: dict, case, t0: float, run_dir, retries: int) -> dict:
             "engine": summary.get("engine", "builtin"), "particles_lost": int(summary.get("particles_lost", 0))}
 
 
+def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, engine: str = "builtin",
+                lammps: dict | None = None) -> list[dict]:
+    """The sweep's tasks: one validated SpreadCase (plain dict) and run folder per point and seed.
+
+    material: a built-in key or a TOML path, passed to every run as given.
+    The user's case fields win; the study fills in its bed (STUDY_BED), a dosed pile
+    and, for blends, the fibre coarse-graining.
+    """
+    from .dem import SpreadCase
+    from .io import inside
+    from .materials import load_material
+    mat = load_material(material)
+    base = dict(case or {})
+    base.pop("seed", None)
+    for k, v in STUDY_BED.items():
+        base.setdefault(k, v)
+    if any(sp.get("shape") == "fibre" for sp in (mat.dem or {}).get("species", [])):
+        base.setdefault("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN)
+    if not {"particles", "powder_mass_kg", "dose_factor"} & set(base):
+        base["dose_factor"] = DEFAULT_DOSE_FACTOR
+    material = str(material)
+    tasks = []
+    for u, t in points:
+        for s in range(int(seeds)):
+            c = dict(base, material=material, speed_m_s=float(u), layer_thickness_m=float(t) * 1e-3, seed=int(s))
+            SpreadCase.build(**c)  # validate every point before any run starts
+            task = {"case": c, "run_dir": str(inside(root, f"runs/{mat.key}_u{u:g}_t{t:g}_s{s}")), "threads": 1}
+            if engine == "lammps":   # part of the point's hash: the engines' layers are stored apart
+                task.update(engine="lammps", lammps=dict(lammps or {}))
+            tasks.append(task)
+    return tasks
+
+
 def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: int = 3,
                         speeds_m_s=None, thicknesses_mm=None, case: dict | None = None,
                         criteria: dict | None = None, choose_speed_m_s: float | None = None,
@@ -181,25 +217,9 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
         find_lammps((lammps or {}).get("executable"))   # a clear message before any point starts
     if int(seeds) < 1:
         raise InputError("--seeds", seeds, "must be >= 1")
-    pts = design_points(design, speeds_m_s, thicknesses_mm)
     root = _out(out_dir)
-    base = dict(case or {})
-    base.pop("seed", None)
-    for k, v in STUDY_BED.items():
-        base.setdefault(k, v)
-    if not {"particles", "powder_mass_kg", "dose_factor"} & set(base):
-        base["dose_factor"] = DEFAULT_DOSE_FACTOR
-    tasks = []
-    for u, t in pts:
-        for s in range(int(seeds)):
-            c = dict(base, material=str(material), speed_m_s=float(u), layer_thickness_m=float(t) * 1e-3,
-                     seed=int(s))
-            SpreadCase.build(**c)  # validate every point before any run starts
-            key = f"{mat.key}_u{u:g}_t{t:g}_s{s}"
-            task = {"case": c, "run_dir": str(inside(root, f"runs/{key}")), "threads": 1}
-            if engine == "lammps":   # part of the point's hash: the engines' layers are stored apart
-                task.update(engine="lammps", lammps=dict(lammps or {}))
-            tasks.append(task)
+    tasks = study_tasks(material, design_points(design, speeds_m_s, thicknesses_mm), seeds, case, root,
+                        engine=engine, lammps=lammps)
     from .sweep import run_points
     t0 = time.perf_counter()
     out = run_points(spread_and_analyze, tasks, inside(root, "points"), scheduler=scheduler,
