@@ -159,3 +159,23 @@ def test_report_files_and_csv_round_trip(tmp_path):
     for k, p in files.items():
         if p.endswith(".png"):
             assert open(p, "rb").read(8) == b"\x89PNG\r\n\x1a\n", k
+
+
+def test_cli_combines_tables_side_by_side(tmp_path, capsys):
+    from pbfwindow.cli import main
+    from pbfwindow.io import write_csv
+    paths = []
+    for mat in ("peek", "peek-cf30"):
+        rows = table(mat)
+        header = list(rows[0])
+        paths.append(str(write_csv(tmp_path / f"{mat}.csv", header, [[r[h] for h in header] for r in rows])))
+    crit = tmp_path / "crit.toml"
+    crit.write_text("density_tolerance_fraction = 0.10\n")
+    assert main(["spreading-window", *paths, "--criteria", str(crit), "--out", str(tmp_path / "w")]) == 0
+    out = capsys.readouterr().out
+    assert "peek: optimal thickness 0.11 mm" in out and "peek-cf30: optimal thickness 0.11 mm" in out
+    data = json.loads((tmp_path / "w" / "spreading_window.json").read_text())
+    assert data["windows"]["peek"]["criteria"]["density_tolerance_fraction"] == 0.10
+    crit.write_text("density_tolerance_fraction = 2.0\n")
+    assert main(["spreading-window", *paths, "--criteria", str(crit), "--out", str(tmp_path / "w2")]) == 2
+    assert not (tmp_path / "w2" / "spreading_window.json").exists()

@@ -138,9 +138,9 @@ def test_dose_factor_sizes_the_pile_to_the_layer():
     dem = load_dem("peek")
     rho_tap = load_material("peek").powder.tap_density_kg_m3
 
-    def mass(**kw):
+    def mass(seed=0, **kw):
         case = SpreadCase.build(bed_length_m=1.0e-3, bed_width_m=0.3e-3, **kw)
-        bodies = make_powder(case, dem, _np.random.default_rng(0))
+        bodies = make_powder(case, dem, _np.random.default_rng(seed))
         m = sum(4 / 3 * _np.pi * float(b[1][0]) ** 3 * b[3] for b in bodies)
         return m, case.dosed_mass_kg(rho_tap)
 
@@ -148,7 +148,9 @@ def test_dose_factor_sizes_the_pile_to_the_layer():
     m2, want2 = mass(dose_factor=1.5, layer_thickness_m=0.2e-3)
     assert want2 == pytest.approx(2 * want1, rel=1e-12)
     assert want1 == pytest.approx(1.5 * rho_tap * 0.1e-3 * 1.0e-3 * 0.3e-3, rel=1e-12)
-    # sampled particles reach the target mass to within one coarse particle
-    assert m1 == pytest.approx(want1, rel=0.03) and m2 == pytest.approx(want2, rel=0.02)
+    # the particle count is the dose over the mean particle mass: the pile meets the dose in
+    # expectation, and one pile scatters by CV(volume) / sqrt(n), about 5 % for ~800 particles
+    ratios = _np.array([mass(seed, dose_factor=1.5, layer_thickness_m=0.1e-3)[0] / want1 for seed in range(12)])
+    assert abs(ratios.mean() - 1.0) < 0.03 and _np.all(_np.abs(ratios - 1.0) < 0.2)
     with pytest.raises(InputError):
         SpreadCase.build(dose_factor=1.5, powder_mass_kg=1e-8)

@@ -51,7 +51,7 @@ def test_study_cli_bad_case(tmp_path, capsys):
 
 def test_example_case_is_valid():
     from pathlib import Path
-    case = StudyCase.from_toml(Path(__file__).parents[2] / "examples" / "peek_reduced_study.toml")
+    case = StudyCase.from_toml(Path(__file__).parents[2] / "examples" / "peek_study.toml")
     assert case.material == "peek" and case.spreading.seeds >= 1
     from pbfwindow.dem import SpreadCase
     SpreadCase.build(**case.spreading.case)   # every spreading field is a real SpreadCase field
