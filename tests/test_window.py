@@ -401,3 +401,17 @@ def test_risk_window_cuts_the_mean_window_by_the_along_track_fractions():
     # a stricter allowance: nothing is safe; rows without fractions give no risk block
     assert risk_window(rows, win, max_over_sintering=0.001)["empty"]
     assert "risk" not in window_from_melt_pools(synthetic_rows(E=E), layer_thickness_mm=T)
+
+
+def test_window_without_interior_point_is_kept_when_asked():
+    """d = 1.5 t beyond the SSR: strict mode raises; the sintering stage keeps the window
+    and the contour and flags the interior (and validate still reads it)."""
+    from pbfwindow.window import check_window
+    fits = fit_melt_pools(synthetic_rows(T_lin=(20000.0, 350.0)))
+    ref = analytic(T_lin=(20000.0, 350.0))
+    win = derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.003, 0.03), require_interior=False)
+    assert win["interior"]["feasible"] is False and "outside the SSR" in win["interior"]["reason"]
+    assert rel(win["interior"]["energy_density_J_mm2"], ref["Ei"]) < 1e-9
+    assert rel(win["window"]["energy_density_max_J_mm2"], ref["EThi"]) < 1e-9
+    assert win["contour"]["beam_offset_mm"] > 0
+    assert check_window(json.loads(json.dumps(win)))["interior"]["feasible"] is False

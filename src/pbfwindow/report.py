@@ -60,13 +60,14 @@ def write_report(study: dict, path) -> Path:
             continue
         w = s2["window"]
         c, i = w["contour"], w["interior"]
+        i_text = f"{i['energy_density_J_mm2']:.5f}, {i['max_hatch_mm']:.3f}" if i.get("feasible", True) \
+            else f"none: {i['reason']}"
         summary += [
             {"quantity": f"[{name} porosity {s2['porosity']:.3f}] window E_P (J/mm²)",
              "value": f"{w['window']['energy_density_min_J_mm2']:.5f} – {w['window']['energy_density_max_J_mm2']:.5f}"},
             {"quantity": f"[{name}] contour E_P (J/mm²), beam offset (mm)",
              "value": f"{c['energy_density_J_mm2']:.5f}, {c['beam_offset_mm']:.3f}"},
-            {"quantity": f"[{name}] interior E_P (J/mm²), max hatch (mm)",
-             "value": f"{i['energy_density_J_mm2']:.5f}, {i['max_hatch_mm']:.3f}"},
+            {"quantity": f"[{name}] interior E_P (J/mm²), max hatch (mm)", "value": i_text},
             {"quantity": f"[{name}] contour P (W) at v (mm/s)", "value": f"{c.get('power_W')}, {c.get('speed_mm_s')}"},
             {"quantity": f"[{name}] interior P (W) at v (mm/s)", "value": f"{i.get('power_W')}, {i.get('speed_mm_s')}"},
         ]
@@ -119,7 +120,9 @@ def _window_cells(w: dict | None) -> dict:
     return {"window E_P (J/mm²)": f"{ww['energy_density_min_J_mm2']:.5f} – {ww['energy_density_max_J_mm2']:.5f}",
             "window by risk E_P (J/mm²)": rtext,
             "contour E_P (J/mm²)": f"{c['energy_density_J_mm2']:.5f}",
-            "interior E_P (J/mm²)": f"{i['energy_density_J_mm2']:.5f}", "max hatch (mm)": f"{i['max_hatch_mm']:.3f}"}
+            "interior E_P (J/mm²)": f"{i['energy_density_J_mm2']:.5f}" if i.get("feasible", True)
+            else f"none (T_max {i['peak_temperature_C']:.0f} C at d = 1.5 t)",
+            "max hatch (mm)": f"{i['max_hatch_mm']:.3f}" if i.get("feasible", True) else ""}
 
 
 def _heterogeneous_section(study: dict) -> str:

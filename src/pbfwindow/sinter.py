@@ -267,8 +267,9 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
                                     "over_sintering_fraction", "nodes", "time_steps", "wall_s"]
         files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), cols,
                                             [[r[c] for c in cols] for r in rows])
+    # no interior point (d = 1.5 t beyond the SSR) still leaves a window and a contour: kept, flagged
     window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
-                                    spot_diameter_mm=2e3 * s.spot_radius_m, **lim)
+                                    spot_diameter_mm=2e3 * s.spot_radius_m, require_interior=False, **lim)
     window["optics"] = {"attenuation_per_m": material.optics.attenuation_per_m,
                         "absorptivity": material.optics.absorptivity,
                         "porosity": BedProperties.from_material(material, s.porosity).porosity}

@@ -44,7 +44,7 @@ class SinteringSection(BaseModel):
     # also run the sweep on the spread layers themselves, mapped onto the thermal mesh
     # (issue 7): the optimal layer and a poor one, windows side by side with the homogeneous bed
     heterogeneous: bool = False
-    poor_layer: Optional[tuple[float, float]] = None  # (speed_m_s, thickness_mm); None: least dense layer
+    poor_layer: Optional[tuple[float, float]] = None  # (speed_m_s, thickness_mm); None: fastest, thinnest
     smoothing_mm: Optional[float] = Field(None, gt=0)  # mapping smoothing length; None: the layer's D50
 
 
@@ -148,7 +148,8 @@ def pick_layers(rows: list[dict], window: dict, poor: tuple[float, float] | None
     """The spread layers to sinter as mapped beds: {"optimal": row, "poor": row} (seed 0 first).
 
     optimal: the optimal (speed, thickness) of the spreading window (absent if none);
-    poor: the given (speed, thickness), else the study's least dense layer.
+    poor: the given (speed, thickness), else a fast spread of a thin layer: the fastest
+    speed tested, at the thinnest thickness tested at that speed (issue 7).
     """
     def at(u, t):
         hits = [r for r in rows if abs(r["speed_m_s"] - u) < 1e-9 and abs(r["layer_thickness_mm"] - t) < 1e-9]
@@ -166,7 +167,9 @@ def pick_layers(rows: list[dict], window: dict, poor: tuple[float, float] | None
                              "the spreading study")
         out["poor"] = r
     elif rows:
-        out["poor"] = min(rows, key=lambda r: r["density_mean_g_cm3"])
+        u = max(r["speed_m_s"] for r in rows)
+        t = min(r["layer_thickness_mm"] for r in rows if abs(r["speed_m_s"] - u) < 1e-9)
+        out["poor"] = at(u, t)
     return out
 
 

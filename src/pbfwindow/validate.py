@@ -116,7 +116,7 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
     rho_solid = mat.solid.density_kg_m3 / 1000.0          # g/cm3
     e_min = win["window"]["energy_density_min_J_mm2"]
     e_max = win["window"]["energy_density_max_J_mm2"]
-    max_hatch = win["interior"]["max_hatch_mm"]
+    max_hatch = win["interior"].get("max_hatch_mm")     # None: the window has no interior point
     fits = win.get("fits") or {}
     warnings = []
     if win_mat and win_mat != mat.key:
@@ -130,7 +130,7 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
         p = {"point": s["point"], "power_W": s["power_W"], "speed_mm_s": s["speed_mm_s"],
              "hatch_mm": s["hatch_mm"], "energy_density_J_mm2": e,
              "inside_window": pos == "inside", "position": pos,
-             "hatch_below_max": s["hatch_mm"] < max_hatch,
+             "hatch_below_max": None if max_hatch is None else s["hatch_mm"] < max_hatch,
              "n_density": int(rel.size),
              "relative_density_mean": float(rel.mean()),
              "relative_density_sd": float(rel.std(ddof=1)) if rel.size > 1 else None,
@@ -143,7 +143,7 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
         if p["relative_density_mean"] > 1.02:
             warnings.append(f"point {p['point']}: relative density {p['relative_density_mean']:.3f} > 1; "
                             f"is the solid density {rho_solid:g} g/cm3 of {mat.key} the right one?")
-        if not p["hatch_below_max"]:
+        if p["hatch_below_max"] is False:
             warnings.append(f"point {p['point']}: hatch {s['hatch_mm']:g} mm is not below the maximum "
                             f"hatch {max_hatch:.4g} mm: neighbouring tracks do not overlap")
         lt = s["layer_thickness_mm"]
@@ -190,7 +190,8 @@ def format_table(result: Mapping) -> str:
     """The per-point table and the verdict as plain text."""
     w = result["window"]
     lines = [(f"window E_P {w['energy_density_min_J_mm2']:.5g} .. {w['energy_density_max_J_mm2']:.5g} J/mm2, "
-             f"max hatch {result['max_hatch_mm']:.4g} mm, layer {result['layer_thickness_mm']:g} mm, "
+             + ("no interior point" if result["max_hatch_mm"] is None else f"max hatch {result['max_hatch_mm']:.4g} mm")
+             + f", layer {result['layer_thickness_mm']:g} mm, "
              f"solid density {result['solid_density_g_cm3']:g} g/cm3"),
              (f"{'point':>6} {'P_W':>6} {'v_mm_s':>7} {'hatch_mm':>8} {'E_J_mm2':>9} {'window':>7} "
              f"{'rel_density':>15} {'tensile_MPa':>14}")]

@@ -298,8 +298,13 @@ def _in_range(e: float, rng: tuple[float, float]) -> bool:
 
 def derive_window(fits, *, layer_thickness_mm: float, ssr_C=SSR_PEEK_C, swept_range_J_mm2,
                   spot_diameter_mm: float = SPOT_DIAMETER_MM, power_min_W=None, power_max_W=None,
-                  speed_min_mm_s=None, speed_max_mm_s=None, extrapolate: bool = False) -> dict:
+                  speed_min_mm_s=None, speed_max_mm_s=None, extrapolate: bool = False,
+                  require_interior: bool = True) -> dict:
     """The window, contour and interior parameters of METHOD 4 from fitted melt pools.
+
+    require_interior=False: a window whose interior point d = 1.5 t lies outside the
+    SSR is still returned (window and contour are valid), with interior =
+    {"feasible": False, "reason": ..., the energy density and T_max there}.
 
     Returns the window.json structure: layer_thickness_mm, fits, contour
     {energy_density_J_mm2, melt_width_mm, beam_offset_mm, ...}, interior
@@ -378,14 +383,18 @@ def derive_window(fits, *, layer_thickness_mm: float, ssr_C=SSR_PEEK_C, swept_ra
 
     # interior: d = 1.5 t, which must also keep T_max in the SSR
     e_i = E["depth_interior"]
+    interior_error = None
     if not (E["peak_temperature_min"] <= e_i <= E["peak_temperature_max"]):
         T_i = fit_value(ft, e_i)
-        raise InputError("interior.energy_density_J_mm2", round(e_i, 8),
-                         f"gives d = 1.5 t = {1.5 * t:.6g} mm but T_max = {T_i:.1f} C, outside the SSR "
-                         f"[{T_melt}, {T_decomp}] C (needs E_P in [{E['peak_temperature_min']:.6g}, "
-                         f"{E['peak_temperature_max']:.6g}] J/mm2)",
-                         "no interior parameters exist for this layer thickness")
-    _check_swept("interior.energy_density_J_mm2", e_i)
+        interior_error = InputError(
+            "interior.energy_density_J_mm2", round(e_i, 8),
+            f"gives d = 1.5 t = {1.5 * t:.6g} mm but T_max = {T_i:.1f} C, outside the SSR "
+            f"[{T_melt}, {T_decomp}] C (needs E_P in [{E['peak_temperature_min']:.6g}, "
+            f"{E['peak_temperature_max']:.6g}] J/mm2)", "no interior parameters exist for this layer thickness")
+        if require_interior:
+            raise interior_error
+    else:
+        _check_swept("interior.energy_density_J_mm2", e_i)
 
     def _point(e: float, what: str) -> dict:
         w = fit_value(fw, e)
@@ -404,9 +413,14 @@ def derive_window(fits, *, layer_thickness_mm: float, ssr_C=SSR_PEEK_C, swept_ra
     contour = _point(e_c, "contour")
     contour["beam_offset_mm"] = 0.5 * contour["melt_width_mm"]
     contour["criterion"] = criterion
-    interior = _point(e_i, "interior")
-    interior["max_hatch_mm"] = interior["melt_width_mm"]
-    interior["criterion"] = "d = 1.5 t, T_max in the SSR; the hatch spacing must stay below max_hatch_mm"
+    if interior_error is None:
+        interior = _point(e_i, "interior")
+        interior["max_hatch_mm"] = interior["melt_width_mm"]
+        interior["criterion"] = "d = 1.5 t, T_max in the SSR; the hatch spacing must stay below max_hatch_mm"
+        interior["feasible"] = True
+    else:
+        interior = {"feasible": False, "energy_density_J_mm2": e_i, "depth_mm": 1.5 * t,
+                    "peak_temperature_C": fit_value(ft, e_i), "reason": str(interior_error)}
 
     return {
         "layer_thickness_mm": t,
@@ -552,6 +566,8 @@ def check_window(window, source: str = "window") -> dict:
         s = window.get(sec)
         if not isinstance(s, Mapping):
             raise InputError(f"{source}.{sec}", s, f"must be an object with {list(keys)}")
+        if sec == "interior" and s.get("feasible") is False:   # a window without interior point
+            keys = ("energy_density_J_mm2",)
         for k in keys:
             v = s.get(k)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:

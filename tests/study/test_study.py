@@ -65,7 +65,9 @@ def test_study_heterogeneous_layers_side_by_side(tmp_path, coarse_material, tiny
     assert set(het) == {"optimal", "poor"}
     rows = study["spreading"]["rows"]
     assert het["optimal"]["layer"]["layer_thickness_mm"] == pytest.approx(study["layer_thickness_mm"])
-    assert het["poor"]["layer"]["density_mean_g_cm3"] == pytest.approx(min(r["density_mean_g_cm3"] for r in rows))
+    # the default poor layer: the fastest spread of the thinnest layer tested at that speed
+    assert (het["poor"]["layer"]["speed_m_s"], het["poor"]["layer"]["layer_thickness_mm"]) == (0.4, 0.15)
+    assert het["poor"]["layer"]["seed"] == 0
     for h in het.values():
         assert h["porosity"] == pytest.approx(1 - h["layer"]["packing_fraction"])
         assert len(h["rows"]) == 10 and "depth_sd_mm" in h["rows"][0]

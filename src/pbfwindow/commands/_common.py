@@ -53,10 +53,13 @@ def print_window(window, files=None):
     if c.get("power_W"):
         line += f"  (P = {c['power_W']:.1f} W at v = {c['speed_mm_s']:.0f} mm/s)"
     print(line)
-    line = (f"interior: E_P = {i['energy_density_J_mm2']:.5f} J/mm2, melt width {i['melt_width_mm']:.3f} mm, "
-            f"max hatch {i['max_hatch_mm']:.3f} mm")
-    if i.get("power_W"):
-        line += f"  (P = {i['power_W']:.1f} W at v = {i['speed_mm_s']:.0f} mm/s)"
+    if i.get("feasible", True):
+        line = (f"interior: E_P = {i['energy_density_J_mm2']:.5f} J/mm2, melt width {i['melt_width_mm']:.3f} mm, "
+                f"max hatch {i['max_hatch_mm']:.3f} mm")
+        if i.get("power_W"):
+            line += f"  (P = {i['power_W']:.1f} W at v = {i['speed_mm_s']:.0f} mm/s)"
+    else:
+        line = f"interior: none: {i['reason']}"
     print(line)
     risk = window.get("risk")
     if risk is not None:

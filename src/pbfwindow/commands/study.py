@@ -14,7 +14,7 @@ def add_arguments(p):
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--out", default="study-out", metavar="DIR")
     p.add_argument("--heterogeneous", action="store_true",
-                   help="also sinter the optimal and the least dense spread layers mapped onto the thermal "
+                   help="also sinter the optimal and a poor (fastest, thinnest) spread layer mapped onto the thermal "
                         "mesh, windows side by side (same as [sintering] heterogeneous = true)")
     p.add_argument("--engine", choices=["builtin", "lammps"], default=None,
                    help="DEM engine of the spreading stage (default: the case's, builtin)")
