@@ -140,6 +140,10 @@ def _heterogeneous_section(study: dict) -> str:
                      **_window_cells(s2.get("window"))})
     for name, h in study["heterogeneous"].items():
         lay = h["layer"]
+        hom = h.get("homogeneous") or {}
+        side.append({"bed": f"homogeneous, as the {name} layer (porosity {h['porosity']:.3f})",
+                     "layer (u m/s, t mm)": f"-, {lay['layer_thickness_mm']:g}",
+                     **_window_cells(hom.get("window"))})
         side.append({"bed": f"mapped {name} layer (porosity {h['porosity']:.3f})",
                      "layer (u m/s, t mm)": f"{lay['speed_m_s']:g}, {lay['layer_thickness_mm']:g}",
                      **_window_cells(h.get("window")),

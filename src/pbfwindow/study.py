@@ -180,12 +180,29 @@ def _track_spread(rows: list[dict]) -> dict:
     return {f"mean_{k}": float(np.mean([float(r[k]) for r in rows])) for k in keys if rows and k in rows[0]}
 
 
+def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_state, smoothing_m) -> dict:
+    """One sintering sweep: {window, rows, wall_s, files}, or {error, rows} when no window exists."""
+    from pathlib import Path
+
+    from .io import read_csv
+    from .sinter import run_sinter
+    try:
+        res = run_sinter(mat, points=case.sintering.points, settings=settings, out_dir=out_dir,
+                         machine=case.machine.model_dump(), scheduler=None, progress=progress,
+                         layer_state=layer_state, smoothing_m=smoothing_m)
+        return {"window": res["window"], "rows": res["rows"], "wall_s": res["wall_s"],
+                "files": {k: str(v) for k, v in res["files"].items()}}
+    except InputError as exc:   # no window on this bed: keep its melt pools, say why
+        csv = Path(out_dir) / "melt_pools.csv"
+        return {"error": str(exc), "rows": read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []}
+
+
 def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes) -> dict:
     """Sinter sweeps on the mapped spread layers (optimal and poor), each with its own window."""
     from pathlib import Path
 
-    from .io import inside, read_csv
-    from .sinter import SinterSettings, run_sinter
+    from .io import inside
+    from .sinter import SinterSettings
     out = {}
     sm = None if case.sintering.smoothing_mm is None else case.sintering.smoothing_mm * 1e-3
     for name, r in pick_layers(rows, win1, case.sintering.poor_layer).items():
@@ -196,20 +213,19 @@ def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes
         porosity = 1.0 - float(r["packing_fraction"])   # the layer's own mean: only heterogeneity differs
         s = SinterSettings(layer_thickness_m=r["layer_thickness_mm"] * 1e-3, mesh=case.sintering.mesh,
                            porosity=porosity, haz_outer_C=case.sintering.haz_outer_C)
-        d = inside(root, f"sintering_layer_{name}")
         entry = {"layer": layer, "porosity": porosity}
-        try:
-            res = run_sinter(mat, points=case.sintering.points, settings=s, out_dir=d,
-                             machine=case.machine.model_dump(), scheduler=None, progress=progress,
-                             layer_state=state, smoothing_m=sm)
-            entry.update(window=res["window"], rows=res["rows"], wall_s=res["wall_s"],
-                         files={k: str(v) for k, v in res["files"].items()})
-        except InputError as exc:   # no window on this layer: keep its melt pools, say why
-            entry["error"] = str(exc)
-            csv = Path(d) / "melt_pools.csv"
-            entry["rows"] = read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []
-            notes.append(f"Mapped {name} layer (u = {r['speed_m_s']:g} m/s, t = {r['layer_thickness_mm']:g} mm): "
-                         f"{exc}")
+        # the same sweep twice: the mapped layer, and the homogeneous bed of its thickness and
+        # mean porosity (the reference it is compared with, side by side)
+        for key, st in (("mapped", state), ("homogeneous", None)):
+            d = inside(root, f"sintering_layer_{name}" + ("" if st is not None else "_homogeneous"))
+            res = _sinter_or_report(mat, case, s, d, progress, st, sm)
+            if key == "mapped":
+                entry.update(res)
+                if "error" in res:
+                    notes.append(f"Mapped {name} layer (u = {r['speed_m_s']:g} m/s, "
+                                 f"t = {r['layer_thickness_mm']:g} mm): {res['error']}")
+            else:
+                entry["homogeneous"] = res
         entry["track_spread"] = _track_spread(entry["rows"])
         out[name] = entry
     return out

@@ -73,6 +73,10 @@ def test_study_heterogeneous_layers_side_by_side(tmp_path, coarse_material, tiny
         assert len(h["rows"]) == 10 and "depth_sd_mm" in h["rows"][0]
         assert 0.0 <= h["track_spread"]["mean_lack_of_fusion_fraction"] <= 1.0
         assert ("window" in h) != ("error" in h)
+        hom = h["homogeneous"]        # the reference: homogeneous bed of the layer's t and porosity
+        assert len(hom["rows"]) == 10 and ("window" in hom) != ("error" in hom)
+        if "window" in hom:
+            assert hom["window"]["layer_thickness_mm"] == pytest.approx(h["layer"]["layer_thickness_mm"])
     html = (tmp_path / "report.html").read_text()
     assert "mapped optimal layer" in html and "mapped poor layer" in html
     with pytest.raises(InputError, match="poor_layer"):

@@ -58,6 +58,10 @@ def print_study(study):
             print_window(h["window"])
         else:
             print("  ", h["error"])
+        hw = (h.get("homogeneous") or {}).get("window")
+        if hw is not None:
+            print(f"   (homogeneous bed of the same t and porosity: window E_P = "
+                  f"{hw['window']['energy_density_min_J_mm2']:.5f} .. {hw['window']['energy_density_max_J_mm2']:.5f} J/mm2)")
     for n in study["notes"]:
         print("note:", n)
     print(f"report: {study['files']['report_html']}")
