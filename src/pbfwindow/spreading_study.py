@@ -17,6 +17,7 @@ from .errors import InputError, require_range
 SPEEDS_M_S = (0.1, 0.2, 0.3, 0.4, 0.5)
 THICKNESSES_MM = (0.10, 0.11, 0.12, 0.13, 0.14, 0.15)
 SPEED_STUDY_THICKNESS_MM = 0.12
+THICKNESS_STUDY_SPEED_M_S = 0.2
 #: pile = this x tap-density powder for the layer (unless the case sets the powder)
 DEFAULT_DOSE_FACTOR = 1.5
 #: the study's bed (SpreadCase fields, each overridable by the case): 1.2 x 0.3 mm
@@ -31,7 +32,6 @@ STUDY_FIBRE_COARSE_GRAIN = 3.0
 LAYER_ANALYSIS_VERSION = 2
 #: a run that blows up is retried this many times, each at half the time step
 BLOWUP_RETRIES = 2
-THICKNESS_STUDY_SPEED_M_S = 0.2
 
 ROW_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
                "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
@@ -140,8 +140,8 @@ def current_row(row: dict) -> dict:
         return row
     from pathlib import Path
 
-    from .state import ParticleState
     from .io import read_json
+    from .state import ParticleState
     run = Path(row["run_dir"])
     layer = ParticleState.load(run / "layer.npz")
     out = dict(row, **layer_metrics(layer, row["material"]))
@@ -205,7 +205,6 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
     engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
     timeout_s); the built-in factory still makes and settles each pile.
     """
-    from .dem import SpreadCase
     from .io import inside, out_dir as _out, write_csv
     from .materials import load_material
     from .spreading_window import write_window_report
