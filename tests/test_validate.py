@@ -171,3 +171,30 @@ def test_cli_bad_input_exits_2_and_writes_nothing(specimens, tmp_path, capsys):
     assert not out.exists()
     assert main(["validate", "--specimens", str(specimens), "--window", str(w),
                  "--material", "unobtainium", "--out", str(out)]) == 2
+
+
+def test_window_without_interior_point_validates_without_hatch_check(tmp_path):
+    """A window whose interior is infeasible has no max hatch: the hatch is not judged."""
+    import json as _json
+
+    from pbfwindow.validate import format_table, validate_specimens
+    from pbfwindow.window import derive_window, fit_melt_pools
+    import numpy as _np
+    rows = []
+    for e in _np.linspace(0.003, 0.03, 10):
+        v = 2500.0
+        rows.append({"power_W": e * 0.6 * v, "speed_mm_s": v, "energy_density_J_mm2": e,
+                     "width_mm": 0.25 * _np.log(e) + 1.6, "depth_mm": 0.1 * _np.log(e) + 0.6,
+                     "peak_temperature_C": 20000.0 * e + 350.0, "haz_mm": -0.03 * _np.log(e) - 0.05})
+    win = derive_window(fit_melt_pools(rows), layer_thickness_mm=0.13, swept_range_J_mm2=(0.003, 0.03),
+                        require_interior=False)
+    assert win["interior"]["feasible"] is False
+    wpath = tmp_path / "window.json"
+    wpath.write_text(_json.dumps(win))
+    spec = tmp_path / "spec.csv"
+    spec.write_text("point,power_W,speed_mm_s,hatch_mm,density_g_cm3_1,tensile_MPa_mean,tensile_MPa_sd\n"
+                    "A,19,2500,0.2,1.2,50,2\n")
+    res = validate_specimens(spec, wpath, material="peek")
+    assert res["max_hatch_mm"] is None and res["points"][0]["hatch_below_max"] is None
+    text = format_table(res)
+    assert "no interior point" in text and "0.2!" not in text

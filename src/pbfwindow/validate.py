@@ -198,7 +198,7 @@ def format_table(result: Mapping) -> str:
     for p in result["points"]:
         sd = p["relative_density_sd"]
         rd = f"{p['relative_density_mean']:.3f}" + (f" ± {sd:.3f}" if sd is not None else "")
-        hatch = f"{p['hatch_mm']:g}" + ("" if p["hatch_below_max"] else "!")
+        hatch = f"{p['hatch_mm']:g}" + ("!" if p["hatch_below_max"] is False else "")
         lines.append(f"{p['point']:>6} {p['power_W']:>6g} {p['speed_mm_s']:>7g} {hatch:>8} "
                      f"{p['energy_density_J_mm2']:>9.5f} {p['position']:>7} {rd:>15} "
                      f"{p['tensile_MPa_mean']:>6.2f} ± {p['tensile_MPa_sd']:<5.2f}")
