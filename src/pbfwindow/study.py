@@ -80,7 +80,7 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
     from .calibration import apply_calibration
     from .io import inside, out_dir as _out, read_json, write_json
     from .materials import load_material
-    from .sinter import SinterSettings, run_sinter
+    from .sinter import SinterSettings
     from .spreading_study import run_spreading_study
 
     t0 = time.perf_counter()
@@ -108,20 +108,15 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
         variants.append(("measured", 1.0 - float(pf)))
     if pf is None or case.sintering.porosity in ("tap", "both"):
         variants.append(("tap", mat.porosity))
-    machine = case.machine.model_dump()
     stage2 = {}
     for name, porosity in variants:
         s = SinterSettings(layer_thickness_m=t_opt * 1e-3, mesh=case.sintering.mesh, porosity=porosity,
                            haz_outer_C=case.sintering.haz_outer_C)
-        try:
-            res = run_sinter(mat, points=case.sintering.points, settings=s,
-                             out_dir=inside(root, f"sintering_{name}"), machine=machine,
-                             scheduler=None, progress=progress)
-            stage2[name] = {"porosity": porosity, "window": res["window"], "rows": res["rows"],
-                            "files": {k: str(v) for k, v in res["files"].items()}, "wall_s": res["wall_s"]}
-        except InputError as exc:  # e.g. no window at this thickness: report it, do not crash
-            stage2[name] = {"porosity": porosity, "error": str(exc)}
-            notes.append(f"Sintering ({name} porosity {porosity:.3f}): {exc}")
+        # e.g. no window at this thickness: reported with its melt pools, no crash
+        stage2[name] = {"porosity": porosity,
+                        **_sinter_or_report(mat, case, s, inside(root, f"sintering_{name}"), progress, None, None)}
+        if "error" in stage2[name]:
+            notes.append(f"Sintering ({name} porosity {porosity:.3f}): {stage2[name]['error']}")
     hetero = {}
     if case.sintering.heterogeneous:
         hetero = _heterogeneous_stage(case, mat, stage1["rows"], win1, root, progress, notes)
