@@ -27,21 +27,6 @@ from pathlib import Path
 import numpy as np
 
 
-def _lammps_list():
-    from pbfwindow.errors import InputError
-    from pbfwindow.lammps import find_lammps
-    found, seen = [], set()
-    for name in [None] + [p for p in os.environ.get("PBFWINDOW_LAMMPS_TEST", "").split(os.pathsep) if p]:
-        try:
-            info = find_lammps(name)
-        except InputError:
-            continue
-        if info.path not in seen:
-            seen.add(info.path)
-            found.append(info)
-    return found
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=4000)
@@ -58,7 +43,8 @@ def main(argv=None):
     from pbfwindow.lammps import run_spreading, write_deck
     from pbfwindow.materials import load_material
 
-    lammps = _lammps_list()
+    from pbfwindow.lammps.detect import find_all_lammps
+    lammps = find_all_lammps()
     mat = load_material("peek")
     rows = []
     for width_mm in a.widths_mm:

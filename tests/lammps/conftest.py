@@ -7,29 +7,12 @@ $PBFWINDOW_LAMMPS_TEST (os.pathsep-separated), and are skipped when none is.
 
 from __future__ import annotations
 
-import os
 
 import pytest
 
-from pbfwindow.errors import InputError
-from pbfwindow.lammps import find_lammps
+from pbfwindow.lammps.detect import find_all_lammps
 
-
-def _executables():
-    found, seen = [], set()
-    names = [None] + [p for p in os.environ.get("PBFWINDOW_LAMMPS_TEST", "").split(os.pathsep) if p]
-    for name in names:
-        try:
-            info = find_lammps(name)
-        except InputError:
-            continue
-        if info.path not in seen:
-            seen.add(info.path)
-            found.append(info)
-    return found
-
-
-LAMMPS = _executables()
+LAMMPS = find_all_lammps()
 
 
 def pytest_generate_tests(metafunc):

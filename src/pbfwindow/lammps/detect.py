@@ -139,3 +139,19 @@ def run_env() -> dict:
     env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
     env.setdefault("OMP_NUM_THREADS", "1")
     return env
+
+
+def find_all_lammps(env_var: str = "PBFWINDOW_LAMMPS_TEST") -> list[LammpsInfo]:
+    """Every usable LAMMPS: the one find_lammps() picks, then each path listed in
+    $env_var (os.pathsep-separated), without repeats; the ones that fail are left out
+    (tests and benchmarks run against all builds a machine has)."""
+    found, seen = [], set()
+    for name in [None] + [p for p in os.environ.get(env_var, "").split(os.pathsep) if p]:
+        try:
+            info = find_lammps(name)
+        except InputError:
+            continue
+        if info.path not in seen:
+            seen.add(info.path)
+            found.append(info)
+    return found
