@@ -95,14 +95,20 @@ def _deposit(ex, er, boff, brad, bstart, cand, width, zfloor, roller, out_pos, s
         iy = min(ncy - 1, int(yy / cy))
         return ix, iy
 
-    for i in range(ne):
-        px[cnt] = ex[i]
-        pr[cnt] = er[i]
-        ix, iy = _col(ex[i, 0], ex[i, 1])
+    def _push(k, x, y, z, r):
+        """Store sphere k and link it into its column list; the next free index."""
+        px[k, 0] = x
+        px[k, 1] = y
+        px[k, 2] = z
+        pr[k] = r
+        ix, iy = _col(x, y)
         c = ix * ncy + iy
-        nxt[cnt] = head[c]
-        head[c] = cnt
-        cnt += 1
+        nxt[k] = head[c]
+        head[c] = k
+        return k + 1
+
+    for i in range(ne):
+        cnt = _push(cnt, ex[i, 0], ex[i, 1], ex[i, 2], er[i])
     placed = 0
     reach = int(math.ceil((ext + cell) / cell))
     full_y = 2 * reach + 1 >= ncy
@@ -163,15 +169,7 @@ def _deposit(ex, er, boff, brad, bstart, cand, width, zfloor, roller, out_pos, s
             out_pos[s, 0] = bx + boff[s, 0]
             out_pos[s, 1] = by + boff[s, 1]
             out_pos[s, 2] = best + boff[s, 2]
-            px[cnt, 0] = out_pos[s, 0]
-            px[cnt, 1] = out_pos[s, 1]
-            px[cnt, 2] = out_pos[s, 2]
-            pr[cnt] = brad[s]
-            ix, iy = _col(out_pos[s, 0], out_pos[s, 1])
-            c = ix * ncy + iy
-            nxt[cnt] = head[c]
-            head[c] = cnt
-            cnt += 1
+            cnt = _push(cnt, out_pos[s, 0], out_pos[s, 1], out_pos[s, 2], brad[s])
         placed += 1
     return placed
 
