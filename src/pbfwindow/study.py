@@ -208,19 +208,14 @@ def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes
         porosity = 1.0 - float(r["packing_fraction"])   # the layer's own mean: only heterogeneity differs
         s = SinterSettings(layer_thickness_m=r["layer_thickness_mm"] * 1e-3, mesh=case.sintering.mesh,
                            porosity=porosity, haz_outer_C=case.sintering.haz_outer_C)
-        entry = {"layer": layer, "porosity": porosity}
-        # the same sweep twice: the mapped layer, and the homogeneous bed of its thickness and
-        # mean porosity (the reference it is compared with, side by side)
-        for key, st in (("mapped", state), ("homogeneous", None)):
-            d = inside(root, f"sintering_layer_{name}" + ("" if st is not None else "_homogeneous"))
-            res = _sinter_or_report(mat, case, s, d, progress, st, sm)
-            if key == "mapped":
-                entry.update(res)
-                if "error" in res:
-                    notes.append(f"Mapped {name} layer (u = {r['speed_m_s']:g} m/s, "
-                                 f"t = {r['layer_thickness_mm']:g} mm): {res['error']}")
-            else:
-                entry["homogeneous"] = res
+        entry = {"layer": layer, "porosity": porosity,
+                 **_sinter_or_report(mat, case, s, inside(root, f"sintering_layer_{name}"), progress, state, sm)}
+        if "error" in entry:
+            notes.append(f"Mapped {name} layer (u = {r['speed_m_s']:g} m/s, "
+                         f"t = {r['layer_thickness_mm']:g} mm): {entry['error']}")
+        # the reference it is compared with, side by side: the homogeneous bed of its thickness and porosity
+        entry["homogeneous"] = _sinter_or_report(mat, case, s, inside(root, f"sintering_layer_{name}_homogeneous"),
+                                                 progress, None, None)
         entry["track_spread"] = _track_spread(entry["rows"])
         out[name] = entry
     return out
