@@ -4,7 +4,7 @@ Case: 3000 PEEK spheres (PSD of METHOD 1.1), bed 3 x 0.5 mm periodic, roller 5 m
 gap 0.13 mm, 0.2 m/s, 5 rad/s counter-rotation, G = 1e8 Pa, dt = 1.8e-8 s, smooth
 wall base (as in PRIOR_ART's measurement), table contact parameters.  The pile is
 generated and settled once; then the same number of spreading steps is run in
-this engine (1 and 2 threads, same pile) and, when `pbfwindow.lammps` finds an
+this engine (1 and 2 threads, same pile) and, when `pbfwindow.spreading.lammps` finds an
 `lmp` executable, in LAMMPS on 1 and 2 ranks from the very same pile.  Otherwise
 the PRIOR_ART figures are printed, labelled as such.
 
@@ -37,9 +37,9 @@ def main(argv=None):
     a = ap.parse_args(argv)
 
     import numba
-    from pbfwindow.dem import SpreadCase, spread
-    from pbfwindow.dem.engine import Dem
-    from pbfwindow.dem.spread import _state, build_setup
+    from pbfwindow.spreading.dem import SpreadCase, spread
+    from pbfwindow.spreading.dem.engine import Dem
+    from pbfwindow.spreading.dem.spread import _state, build_setup
 
     case = SpreadCase.build(base="wall", time_step_s=1.8e-8, particles=a.particles)
     t0 = time.perf_counter()
@@ -72,7 +72,7 @@ def main(argv=None):
     lammps = {}
     if not a.no_lammps:
         try:
-            from pbfwindow import lammps as L
+            from pbfwindow.spreading import lammps as L
             from pbfwindow.materials import load_material
             L.find_lammps()
             mat = load_material(case.material)

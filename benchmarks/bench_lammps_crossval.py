@@ -28,12 +28,12 @@ def main(argv=None):
     ap.add_argument("--out", default="benchmarks/results/crossval")
     args = ap.parse_args(argv)
 
-    from pbfwindow.dem import SpreadCase, spread
+    from pbfwindow.spreading.dem import SpreadCase, spread
     from pbfwindow.errors import InputError
     from pbfwindow.io import write_json
-    from pbfwindow.lammps import find_lammps
-    from pbfwindow.lammps.spread import spread_lammps
-    from pbfwindow.layer import analyze_layer
+    from pbfwindow.spreading.lammps import find_lammps
+    from pbfwindow.spreading.lammps.spread import spread_lammps
+    from pbfwindow.spreading.layer import analyze_layer
     try:
         info = find_lammps()
     except InputError as exc:

@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 from pbfwindow.errors import InputError
-from pbfwindow.lammps import find_lammps, run_spreading, simple_bed
+from pbfwindow.spreading.lammps import find_lammps, run_spreading, simple_bed
 from pbfwindow.materials import load_material
 
 

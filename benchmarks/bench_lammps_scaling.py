@@ -36,14 +36,14 @@ def main(argv=None):
     a = ap.parse_args(argv)
 
     import numba
-    from pbfwindow.dem import SpreadCase
-    from pbfwindow.dem.engine import Dem
-    from pbfwindow.dem.spread import _state, build_setup
+    from pbfwindow.spreading.dem import SpreadCase
+    from pbfwindow.spreading.dem.engine import Dem
+    from pbfwindow.spreading.dem.spread import _state, build_setup
     from pbfwindow.io import write_json
-    from pbfwindow.lammps import run_spreading, write_deck
+    from pbfwindow.spreading.lammps import run_spreading, write_deck
     from pbfwindow.materials import load_material
 
-    from pbfwindow.lammps.detect import find_all_lammps
+    from pbfwindow.spreading.lammps.detect import find_all_lammps
     lammps = find_all_lammps()
     mat = load_material("peek")
     rows = []

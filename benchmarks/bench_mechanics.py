@@ -22,15 +22,15 @@ import time
 import numpy as np
 
 from pbfwindow.materials import load_material
-from pbfwindow.mechanics import ElasticProperties, solve_history
-from pbfwindow.mechanics.coupling import (
+from pbfwindow.sintering.mechanics import ElasticProperties, solve_history
+from pbfwindow.sintering.mechanics.history import (
     MechanicsSettings,
     element_mean,
     mechanics_from_thermal,
     thermal_for_mechanics,
 )
-from pbfwindow.mechanics.solver import crop_box
-from pbfwindow.sinter import SinterSettings, simulate_track
+from pbfwindow.sintering.mechanics.solver import crop_box
+from pbfwindow.sintering.track import SinterSettings, simulate_track
 
 CASES = {"contour": 0.0199, "interior": 0.0181}
 SPEED = 3000.0

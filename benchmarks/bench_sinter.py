@@ -53,16 +53,16 @@ from scipy.optimize import minimize_scalar
 from pbfwindow.errors import InputError
 from pbfwindow.io import write_json
 from pbfwindow.materials import load_material
-from pbfwindow.sinter import (
+from pbfwindow.sintering.track import (
     DEFAULT_POINTS,
     SinterSettings,
     beam_of,
     run_sinter,
     simulate_track,
 )
-from pbfwindow.thermal import BedProperties, build_mesh, simulate, single_track
-from pbfwindow.thermal.analytic import temperature_rise
-from pbfwindow.thermal.kernels import KELVIN, SIGMA_SB
+from pbfwindow.sintering.thermal import BedProperties, build_mesh, simulate, single_track
+from pbfwindow.sintering.thermal.analytic import temperature_rise
+from pbfwindow.sintering.thermal.kernels import KELVIN, SIGMA_SB
 
 MATERIAL = "peek"
 REF = "reference"

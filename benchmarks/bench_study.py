@@ -32,7 +32,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     from pbfwindow.io import write_json
     if a.full:
-        from pbfwindow.study import StudyCase, run_study
+        from pbfwindow.study.study import StudyCase, run_study
         with tempfile.TemporaryDirectory() as tmp:
             t = time.perf_counter()
             study = run_study(StudyCase(), tmp, workers=2, progress=True)
@@ -45,7 +45,7 @@ def main(argv=None):
         write_json(a.out or "benchmarks/results/study_full.json", res)
         return 0
 
-    from pbfwindow.spreading_study import run_spreading_study
+    from pbfwindow.spreading.study import run_spreading_study
     case = {"bed_length_m": 0.5e-3, "bed_width_m": 0.2e-3}
     kw = dict(design="thickness", seeds=1, thicknesses_mm=[0.10, 0.12, 0.14, 0.15], case=case, progress=False)
     out = {}

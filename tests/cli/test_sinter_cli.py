@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from pbfwindow.cli import main
+from pbfwindow.cli.main import main
 
 COARSE = "0.05,0.05,0.05"
 
@@ -49,9 +49,9 @@ def test_demo_sintering_only_runs(tmp_path, capsys):
 def test_demo_case_is_a_real_reduced_study():
     """The packaged demo case is a real (reduced) study: DEM spreading of PEEK at several
     thicknesses with a dosed pile, then sintering, with the mapped layers."""
-    from pbfwindow.commands.demo import demo_case
-    from pbfwindow.dem import SpreadCase
-    from pbfwindow.spreading_study import design_points
+    from pbfwindow.cli.commands.demo import demo_case
+    from pbfwindow.spreading.dem import SpreadCase
+    from pbfwindow.spreading.study import design_points
     case = demo_case()
     assert case.material == "peek" and case.sintering.heterogeneous
     pts = design_points(case.spreading.design, case.spreading.speeds_m_s, case.spreading.thicknesses_mm)

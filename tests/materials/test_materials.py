@@ -5,7 +5,7 @@ import pytest
 
 from pbfwindow.errors import InputError
 from pbfwindow.materials import list_materials, load_material
-from pbfwindow.thermal import BedProperties
+from pbfwindow.sintering.thermal import BedProperties
 
 
 def test_peek_has_method_values():

@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from pbfwindow.cli import main
+from pbfwindow.cli.main import main
 from pbfwindow.errors import InputError
-from pbfwindow.study import StudyCase, run_study
+from pbfwindow.study.study import StudyCase, run_study
 
 
 def _case(coarse_material, tiny_case, criteria, **sinter):
@@ -53,7 +53,7 @@ def test_example_case_is_valid():
     from pathlib import Path
     case = StudyCase.from_toml(Path(__file__).parents[2] / "examples" / "peek_study.toml")
     assert case.material == "peek" and case.spreading.seeds >= 1
-    from pbfwindow.dem import SpreadCase
+    from pbfwindow.spreading.dem import SpreadCase
     SpreadCase.build(**case.spreading.case)   # every spreading field is a real SpreadCase field
 
 
@@ -80,5 +80,5 @@ def test_study_heterogeneous_layers_side_by_side(tmp_path, coarse_material, tiny
     html = (tmp_path / "report.html").read_text()
     assert "mapped optimal layer" in html and "mapped poor layer" in html
     with pytest.raises(InputError, match="poor_layer"):
-        from pbfwindow.study import pick_layers
+        from pbfwindow.study.study import pick_layers
         pick_layers(rows, study["spreading"]["window"], poor=(0.9, 0.15))

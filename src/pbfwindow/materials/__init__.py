@@ -115,7 +115,7 @@ class Material(BaseModel):
     thermal: Thermal
     powder: Powder
     optics: Optional[Optics] = None
-    dem: Optional[dict[str, Any]] = None   # DEM species / pair data, parsed by pbfwindow.dem
+    dem: Optional[dict[str, Any]] = None   # DEM species / pair data, parsed by pbfwindow.spreading.dem
 
     @model_validator(mode="after")
     def _powder(self):

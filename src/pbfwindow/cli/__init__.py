@@ -1,0 +1,1 @@
+"""The `pbfwindow` command line (main.py) and its subcommands (commands/)."""

@@ -1,0 +1,7 @@
+"""`python -m pbfwindow.cli`: the same as the `pbfwindow` command."""
+
+import sys
+
+from .main import main
+
+sys.exit(main())

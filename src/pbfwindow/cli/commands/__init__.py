@@ -1,0 +1,1 @@
+"""CLI subcommands, discovered by pbfwindow.cli.main (one module per command)."""

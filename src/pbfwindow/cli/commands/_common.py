@@ -1,0 +1,73 @@
+"""Arguments shared by several subcommands."""
+
+from __future__ import annotations
+
+
+def add_material(p, default="peek"):
+    p.add_argument("--material", default=default,
+                   help=f"built-in material key or a TOML file (default: {default}; see `pbfwindow materials`)")
+
+
+def add_sinter_options(p):
+    p.add_argument("--layer-thickness-mm", type=float, default=0.13, help="layer thickness t (default 0.13)")
+    p.add_argument("--spot-diameter-mm", type=float, default=0.6, help="laser spot diameter (default 0.6)")
+    p.add_argument("--mesh", default="reference",
+                   help="fine mesh: 'reference' (0.03 x 0.03 x 0.05 mm, METHOD 3.4), 'converged' "
+                        "(0.03 x 0.03 x 0.01 mm) or 'dx,dy,dz' in mm (default reference)")
+    p.add_argument("--calibration", metavar="calibration.json", help="optics from `pbfwindow calibrate`")
+    p.add_argument("--porosity", type=float, default=None,
+                   help="powder porosity (default: from the material's tap density)")
+    p.add_argument("--haz-outer-C", type=float, default=None,
+                   help="outer HAZ threshold (default: the melt onset)")
+    p.add_argument("--power-max-W", type=float, default=None, help="machine laser power limit (default 50)")
+    p.add_argument("--speed-min-mm-s", type=float, default=None, help="machine scan speed minimum (default 500)")
+    p.add_argument("--speed-max-mm-s", type=float, default=None, help="machine scan speed maximum (default 5000)")
+    p.add_argument("--scheduler", default=None,
+                   help="run the points on Dask: 'local' (a LocalCluster) or a scheduler address")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def sinter_inputs(args):
+    """(material, settings, machine) from the shared sinter options."""
+    from ...sintering.calibration import apply_calibration
+    from ...io import read_json
+    from ...materials import load_material
+    from ...sintering.track import SinterSettings
+    mat = load_material(args.material)
+    if args.calibration:
+        mat = apply_calibration(mat, read_json(args.calibration, "--calibration"))
+    s = SinterSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh,
+                       spot_radius_m=0.5e-3 * args.spot_diameter_mm,
+                       porosity=args.porosity, haz_outer_C=args.haz_outer_C)
+    machine = {k: v for k, v in (("power_max_W", args.power_max_W), ("speed_min_mm_s", args.speed_min_mm_s),
+                                 ("speed_max_mm_s", args.speed_max_mm_s)) if v is not None}
+    return mat, s, machine
+
+
+def print_window(window, files=None):
+    c, i, w = window["contour"], window["interior"], window["window"]
+    print(f"layer thickness {window['layer_thickness_mm']:.3f} mm, window "
+          f"E_P = {w['energy_density_min_J_mm2']:.5f} .. {w['energy_density_max_J_mm2']:.5f} J/mm2")
+    line = (f"contour : E_P = {c['energy_density_J_mm2']:.5f} J/mm2, melt width {c['melt_width_mm']:.3f} mm, "
+            f"beam offset {c['beam_offset_mm']:.3f} mm")
+    if c.get("power_W"):
+        line += f"  (P = {c['power_W']:.1f} W at v = {c['speed_mm_s']:.0f} mm/s)"
+    print(line)
+    if i.get("feasible", True):
+        line = (f"interior: E_P = {i['energy_density_J_mm2']:.5f} J/mm2, melt width {i['melt_width_mm']:.3f} mm, "
+                f"max hatch {i['max_hatch_mm']:.3f} mm")
+        if i.get("power_W"):
+            line += f"  (P = {i['power_W']:.1f} W at v = {i['speed_mm_s']:.0f} mm/s)"
+    else:
+        line = f"interior: none: {i['reason']}"
+    print(line)
+    risk = window.get("risk")
+    if risk is not None:
+        print("by risk (every track <= "
+              f"{100 * risk['max_lack_of_fusion_fraction']:g} % unfused, <= "
+              f"{100 * risk['max_over_sintering_fraction']:g} % over-sintered): "
+              + ("none" if risk["empty"] else f"E_P = {risk['energy_density_min_J_mm2']:.5f} .. "
+                                              f"{risk['energy_density_max_J_mm2']:.5f} J/mm2")
+              + f"; interior inside: {risk['interior_inside']}, contour inside: {risk['contour_inside']}")
+    for k, v in (files or {}).items():
+        print(f"  {k}: {v}")

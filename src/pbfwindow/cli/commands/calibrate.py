@@ -1,0 +1,39 @@
+"""`pbfwindow calibrate`: fit the powder's attenuation (and absorptivity) to reference melt pools."""
+
+from __future__ import annotations
+
+from ._common import add_material
+
+NAME = "calibrate"
+HELP = "fit beta (and A) by least squares to reference melt pools; writes calibration.json"
+ORDER = 30
+
+
+def add_arguments(p):
+    p.add_argument("--reference", required=True, metavar="FILE.csv",
+                   help="columns power_W, speed_mm_s, width_mm, depth_mm, peak_temperature_C")
+    add_material(p)
+    p.add_argument("--fit-absorptivity", action="store_true", help="fit A as well as beta")
+    p.add_argument("--layer-thickness-mm", type=float, default=0.13)
+    p.add_argument("--mesh", default="reference", help="reference | converged | dx,dy,dz in mm")
+    p.add_argument("--out", default="calibrate-out", metavar="DIR")
+
+
+def run(args) -> int:
+    from ...sintering.calibration import calibrate, read_reference
+    from ...io import inside, out_dir, write_json
+    from ...sintering.track import SinterSettings
+    ref = read_reference(args.reference)
+    s = SinterSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh)
+    cal = calibrate(ref, args.material, fit_absorptivity=args.fit_absorptivity, settings=s)
+    path = write_json(inside(out_dir(args.out), "calibration.json"), cal)
+    print(f"beta = {cal['attenuation_per_m']:.1f} 1/m (penetration {cal['penetration_depth_mm']:.4f} mm), "
+          f"A = {cal['absorptivity']:.4f}, rms relative residual {100 * cal['rms_relative_residual']:.1f} %")
+    for r in cal["rows"]:
+        print(f"  P={r['power_W']:g} W v={r['speed_mm_s']:g} mm/s: w {r['width_mm']:.4f} ({r['width_ref_mm']}) "
+              f"d {r['depth_mm']:.4f} ({r['depth_ref_mm']}) T {r['peak_temperature_C']:.1f} "
+              f"({r['peak_temperature_ref_C']})")
+    if cal["warning"]:
+        print("warning:", cal["warning"])
+    print(f"written: {path}")
+    return 0

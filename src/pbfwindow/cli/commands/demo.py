@@ -1,0 +1,45 @@
+"""`pbfwindow demo`: the built-in PEEK case, one command: a reduced but real study."""
+
+from __future__ import annotations
+
+NAME = "demo"
+HELP = ("run a small real PEEK study (reduced DEM bed -> optimal layer -> laser window, "
+        "a few minutes on 2 cores) and print where the report is")
+ORDER = 1
+
+
+def add_arguments(p):
+    p.add_argument("--out", default="pbfwindow-demo", metavar="DIR", help="output folder (default pbfwindow-demo)")
+    p.add_argument("--workers", type=int, default=None, help="Dask workers (default: one per core)")
+    p.add_argument("--sintering-only", action="store_true",
+                   help="only the sintering stage on the homogeneous tap-density bed (seconds)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def demo_case():
+    """The packaged demo study case (pbfwindow/cases/demo.toml)."""
+    from importlib import resources
+
+    from ...study.study import StudyCase
+    return StudyCase.from_toml(resources.files("pbfwindow.cases") / "demo.toml")
+
+
+def run(args) -> int:
+    from ._common import print_window
+    if args.sintering_only:
+        from ...sintering.track import run_sinter
+        print("PEEK, layer 0.13 mm, preheat 330 C, 10 (P, v) tracks on the reference mesh")
+        res = run_sinter("peek", out_dir=args.out, progress=not args.quiet)
+        print(f"{len(res['rows'])} tracks in {res['wall_s']:.1f} s")
+        print_window(res["window"], res["files"])
+        return 0
+    from ...study.study import run_study
+    from .study import print_study
+    case = demo_case()
+    sp = case.spreading
+    print(f"PEEK demo study: spreading t = {sp.thicknesses_mm} mm at 0.2 m/s on a "
+          f"{sp.case['bed_length_m'] * 1e3:g} x {sp.case['bed_width_m'] * 1e3:g} mm bed, then sintering")
+    study = run_study(case, args.out, workers=args.workers, progress=not args.quiet)
+    print(f"study finished in {study['wall_s']:.0f} s")
+    print_study(study)
+    return 0

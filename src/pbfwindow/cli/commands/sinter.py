@@ -1,0 +1,43 @@
+"""`pbfwindow sinter`: the (P, v) sweep, melt pools and the laser window."""
+
+from __future__ import annotations
+
+from ._common import add_material, add_sinter_options, print_window, sinter_inputs
+
+NAME = "sinter"
+HELP = "sweep laser power x scan speed, measure melt pools, derive the laser window"
+ORDER = 20
+
+
+def add_arguments(p):
+    add_material(p)
+    add_sinter_options(p)
+    p.add_argument("--points", metavar="FILE.csv", help="points to run (columns power_W, speed_mm_s); "
+                   "default: the 10 points of the reference study")
+    p.add_argument("--mechanics", action="store_true",
+                   help="also compute thermal stress and distortion of the contour and interior tracks "
+                        "(von Mises vs yield, VTU in OUT/mechanics)")
+    p.add_argument("--vtu", action="store_true", help="also write each track's fields as VTU for ParaView")
+    p.add_argument("--layer", metavar="STATE.npz", default=None,
+                   help="run on this spread layer (a `pbfwindow spread` particle state) mapped onto the "
+                        "thermal mesh instead of the homogeneous bed; its layer thickness is used")
+    p.add_argument("--smoothing-mm", type=float, default=None,
+                   help="smoothing length of the layer mapping (default the layer's D50)")
+    p.add_argument("--out", default="sinter-out", metavar="DIR", help="output folder (default sinter-out)")
+
+
+def run(args) -> int:
+    from ...sintering.track import read_points, run_sinter
+    mat, s, machine = sinter_inputs(args)
+    points = read_points(args.points) if args.points else None
+    res = run_sinter(mat, points=points, settings=s, out_dir=args.out, machine=machine,
+                     scheduler=args.scheduler, vtu=args.vtu, progress=not args.quiet,
+                     mechanics=args.mechanics, layer_state=args.layer,
+                     smoothing_m=None if args.smoothing_mm is None else args.smoothing_mm * 1e-3)
+    print(f"{len(res['rows'])} tracks in {res['wall_s']:.1f} s"
+          + (f" on the mapped layer {args.layer}" if args.layer else ""))
+    print_window(res["window"], res["files"])
+    for name, m in res["window"].get("mechanics", {}).items():
+        print(f"{name} track after cooling: peak von Mises {m['max_von_mises_MPa']:.3g} MPa "
+              f"({100 * m['yield_ratio']:.2g} % of yield), max distortion {m['max_distortion_um']:.3g} um")
+    return 0

@@ -1,0 +1,100 @@
+"""`pbfwindow spread`: one DEM roller-spreading run (issue 3)."""
+
+from __future__ import annotations
+
+NAME = "spread"
+HELP = "spread one powder layer with the DEM engine (factory, settle, spread, settle)"
+ORDER = 10
+
+# flag -> (case field, factor to SI)
+_FLAGS = {
+    "material": ("material", None),
+    "layer_thickness_mm": ("layer_thickness_m", 1e-3),
+    "speed_m_s": ("speed_m_s", 1.0),
+    "omega_rad_s": ("omega_rad_s", 1.0),
+    "roller_diameter_mm": ("roller_diameter_m", 1e-3),
+    "bed_length_mm": ("bed_length_m", 1e-3),
+    "bed_width_mm": ("bed_width_m", 1e-3),
+    "particles": ("particles", None),
+    "powder_mass_g": ("powder_mass_kg", 1e-3),
+    "seed": ("seed", None),
+    "max_steps": ("max_steps", None),
+    "base": ("base", None),
+    "time_step_s": ("time_step_s", 1.0),
+    "shear_modulus_pa": ("shear_modulus_Pa", 1.0),
+    "fibre_coarse_grain": ("fibre_coarse_grain", 1.0),
+    "snapshots": ("snapshots", None),
+}
+
+
+def add_arguments(p):
+    p.add_argument("--case", metavar="FILE", help="TOML case file (fields of SpreadCase, SI units)")
+    p.add_argument("--material", help="peek, peek-cf30, peek-cf50 or a material TOML path")
+    p.add_argument("--layer-thickness-mm", type=float, help="roller gap above the base (default 0.13)")
+    p.add_argument("--speed-m-s", type=float, help="roller translation speed (default 0.2)")
+    p.add_argument("--omega-rad-s", type=float, help="roller counter-rotation (default 5)")
+    p.add_argument("--roller-diameter-mm", type=float, help="default 5")
+    p.add_argument("--bed-length-mm", type=float, help="default 3")
+    p.add_argument("--bed-width-mm", type=float, help="periodic width (default 0.5)")
+    p.add_argument("--particles", type=int, help="pile particles of the sphere species (default 3000)")
+    p.add_argument("--powder-mass-g", type=float, help="pile mass instead of --particles")
+    p.add_argument("--seed", type=int, help="random seed (default 0)")
+    p.add_argument("--max-steps", type=int, help="stop after this many steps (benchmarks)")
+    p.add_argument("--base", choices=["particles", "wall"], help="fixed particle base (default) or smooth wall")
+    p.add_argument("--time-step-s", type=float, help="default: 0.2 x Rayleigh time of the smallest sphere")
+    p.add_argument("--shear-modulus-pa", type=float, help="override the material's DEM shear modulus")
+    p.add_argument("--fibre-coarse-grain", type=float, help="fibre coarse-graining factor (>= 1)")
+    p.add_argument("--snapshots", type=int, help="VTU snapshots during spreading (default 10)")
+    p.add_argument("--out", default="spread_out", metavar="DIR", help="output folder")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--engine", choices=["builtin", "lammps"], default="builtin",
+                   help="built-in DEM engine (default) or LAMMPS (MPI; `pip install pbfwindow[lammps]` "
+                        "or Debian's lammps)")
+    p.add_argument("--ranks", type=int, default=1, help="LAMMPS: MPI ranks (mpirun -np N)")
+    p.add_argument("--launcher", help="LAMMPS: launcher command instead of mpirun, e.g. 'srun'")
+    p.add_argument("--lammps", metavar="EXE", help="LAMMPS executable (default: $PBFWINDOW_LAMMPS or lmp on PATH)")
+    p.add_argument("--write-only", action="store_true",
+                   help="LAMMPS: only write the deck (for a cluster's batch system)")
+    p.add_argument("--lammps-version", metavar="YYYY-MM-DD",
+                   help="LAMMPS: release date of the cluster's LAMMPS, for --write-only without a local LAMMPS")
+
+
+def case_from_args(args):
+    from ...spreading.dem.case import SpreadCase
+    kw = {}
+    for flag, (fieldname, f) in _FLAGS.items():
+        v = getattr(args, flag, None)
+        if v is not None:
+            kw[fieldname] = v * f if f is not None else v
+    if args.case:
+        return SpreadCase.from_toml(args.case, **kw)
+    return SpreadCase.build(**kw)
+
+
+def run(args) -> int:
+    from ...spreading.dem import spread
+    case = case_from_args(args)
+    if args.engine == "lammps":
+        from ...spreading.lammps.spread import spread_lammps
+        res = spread_lammps(case, args.out, ranks=args.ranks,
+                            launcher=args.launcher,
+                            executable=args.lammps, write_only=args.write_only,
+                            lammps_version=args.lammps_version, progress=not args.no_progress)
+        s = res["summary"]
+        if args.write_only:
+            print(f"LAMMPS deck for {s['spheres']} spheres, {s['steps']} steps of {s['time_step_s']:.3g} s: "
+                  f"{s['deck']}")
+        else:
+            print(f"LAMMPS {s['lammps_version']} on {s['ranks']} rank(s): {s['particles']} particles + "
+                  f"{s['base_particles']} base, {s['steps']} steps, {s['wall_s']:.1f} s wall, "
+                  f"{s['sphere_steps_per_s']:.3g} sphere-steps/s, lost {s['particles_lost']}")
+        print(f"results in {res['out_dir']}")
+        return 0
+    res = spread(case, args.out, resume=args.resume, progress=not args.no_progress)
+    s = res.summary
+    print(f"{s['particles']} particles ({s['spheres']} spheres) + {s['base_particles']} base, "
+          f"{s['steps']} steps of {s['time_step_s']:.3g} s, {s['wall_s']:.1f} s wall, "
+          f"{s['sphere_steps_per_s']:.3g} sphere-steps/s, lost {s['particles_lost']}")
+    print(f"results in {res.out_dir}")
+    return 0

@@ -1,0 +1,55 @@
+"""`pbfwindow spreading-study`: roller speed x layer thickness with seeds -> spreading window."""
+
+from __future__ import annotations
+
+NAME = "spreading-study"
+HELP = "run the spreading design (METHOD 2.2) and derive the spreading window and optimal thickness"
+ORDER = 15
+
+
+def add_arguments(p):
+    p.add_argument("--material", default="peek", help="peek, peek-cf30, peek-cf50 or a TOML file")
+    p.add_argument("--design", default="both", choices=["speed", "thickness", "both", "grid"],
+                   help="speed study at t = 0.12 mm, thickness study at u = 0.2 m/s, both, or the full grid")
+    p.add_argument("--seeds", type=int, default=3, help="seeds per point (default 3)")
+    p.add_argument("--speeds-m-s", type=float, nargs="+", help="override the speeds")
+    p.add_argument("--thicknesses-mm", type=float, nargs="+", help="override the thicknesses")
+    p.add_argument("--case", metavar="FILE.toml", help="spreading case defaults (bed, particles, ...)")
+    p.add_argument("--particles", type=int, help="pile particles per run")
+    p.add_argument("--bed-length-mm", type=float)
+    p.add_argument("--bed-width-mm", type=float)
+    p.add_argument("--scheduler", default="local",
+                   help="'local' (a Dask LocalCluster, default), 'none' (in this process) or an address")
+    p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: cores)")
+    p.add_argument("--out", default="spreading-out", metavar="DIR")
+    p.add_argument("--quiet", action="store_true")
+
+
+def case_overrides(args) -> dict:
+    from ...io import read_toml
+    case = read_toml(args.case, "--case") if args.case else {}
+    if args.particles is not None:
+        case["particles"] = args.particles
+    if args.bed_length_mm is not None:
+        case["bed_length_m"] = args.bed_length_mm * 1e-3
+    if args.bed_width_mm is not None:
+        case["bed_width_m"] = args.bed_width_mm * 1e-3
+    return case
+
+
+def run(args) -> int:
+    from ...spreading.study import run_spreading_study
+    sched = None if args.scheduler == "none" else args.scheduler
+    res = run_spreading_study(args.material, design=args.design, seeds=args.seeds, speeds_m_s=args.speeds_m_s,
+                              thicknesses_mm=args.thicknesses_mm, case=case_overrides(args), out_dir=args.out,
+                              scheduler=sched, workers=args.workers, progress=not args.quiet)
+    w = res["window"]
+    print(f"{len(res['rows'])} runs in {res['wall_s']:.0f} s ({res['reused']} reused, {len(res['failed'])} failed)")
+    if w.get("optimal_thickness_mm") is not None:
+        print(f"optimal thickness {w['optimal_thickness_mm']:g} mm at {w['speed_m_s']:g} m/s: "
+              f"packing fraction {w['packing_fraction']:.3f}, density {w['density_mean_g_cm3']:.3f} g/cm3")
+    else:
+        print(f"no acceptable layer: {w.get('reason')}")
+    for k, v in res["files"].items():
+        print(f"  {k}: {v}")
+    return 0

@@ -1,0 +1,41 @@
+"""`pbfwindow spreading-window`: the window of one or more spreading tables, materials side by side."""
+
+from __future__ import annotations
+
+NAME = "spreading-window"
+HELP = ("derive the spreading window and optimal thickness from spreading.csv tables (e.g. PEEK and "
+        "the blends side by side) without rerunning DEM")
+ORDER = 16
+
+
+def add_arguments(p):
+    p.add_argument("tables", nargs="+", metavar="spreading.csv", help="tables of `pbfwindow spreading-study`")
+    p.add_argument("--criteria", metavar="FILE.toml", help="acceptance criteria (WindowCriteria fields)")
+    p.add_argument("--speed-m-s", type=float, default=None, help="speed to choose the optimal thickness at")
+    p.add_argument("--out", default="spreading-window", metavar="DIR")
+
+
+def run(args) -> int:
+    from ...io import read_toml
+    from ...materials import load_material
+    from ...spreading.window import read_spreading_table, write_window_report
+    rows = [r for t in args.tables for r in read_spreading_table(t)]
+    criteria = read_toml(args.criteria, "--criteria") if args.criteria else None
+    models = {}
+    for m in sorted({r["material"] for r in rows}):
+        try:
+            models[m] = load_material(m)
+        except Exception:    # a table of a user material: D50 and tap density from --criteria
+            pass
+    files = write_window_report(rows, args.out, criteria, speed_m_s=args.speed_m_s, material_models=models)
+    from ...io import read_json
+    data = read_json(files["json"])
+    for m, w in (data.get("windows") or {data["material"]: data}).items():
+        if w.get("optimal_thickness_mm") is not None:
+            print(f"{m}: optimal thickness {w['optimal_thickness_mm']:g} mm at {w['speed_m_s']:g} m/s, "
+                  f"packing {w['packing_fraction']:.3f}, density {w['density_mean_g_cm3']:.3f} g/cm3")
+        else:
+            print(f"{m}: no acceptable layer: {w.get('reason')}")
+    for k, v in files.items():
+        print(f"  {k}: {v}")
+    return 0

@@ -1,0 +1,67 @@
+"""`pbfwindow study CASE.toml`: spreading -> optimal layer -> sintering -> window, one report."""
+
+from __future__ import annotations
+
+NAME = "study"
+HELP = "run the whole method from a TOML case and write report.html + study.json"
+ORDER = 10
+
+
+def add_arguments(p):
+    p.add_argument("case", nargs="?", metavar="CASE.toml", help="study case (default: all defaults, PEEK)")
+    p.add_argument("--scheduler", default="local",
+                   help="'local' (Dask LocalCluster, default), 'none' or a scheduler address")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--out", default="study-out", metavar="DIR")
+    p.add_argument("--heterogeneous", action="store_true",
+                   help="also sinter the optimal and a poor (fastest, thinnest) spread layer mapped onto the thermal "
+                        "mesh, windows side by side (same as [sintering] heterogeneous = true)")
+    p.add_argument("--engine", choices=["builtin", "lammps"], default=None,
+                   help="DEM engine of the spreading stage (default: the case's, builtin)")
+    p.add_argument("--ranks", type=int, default=None, help="MPI ranks per LAMMPS run (with --engine lammps)")
+    p.add_argument("--launcher", default=None, help="LAMMPS launcher, e.g. 'mpirun -np {ranks}'")
+    p.add_argument("--lammps", metavar="EXE", default=None, help="LAMMPS executable")
+    p.add_argument("--quiet", action="store_true")
+
+
+def run(args) -> int:
+    from ...study.study import StudyCase, run_study
+    case = StudyCase.from_toml(args.case) if args.case else StudyCase()
+    sp = case.spreading
+    lmp = dict(sp.lammps, **{k: v for k, v in (("ranks", args.ranks), ("launcher", args.launcher),
+                                                 ("executable", args.lammps)) if v is not None})
+    case = case.model_copy(update={"spreading": sp.model_copy(update={"engine": args.engine or sp.engine,
+                                                                       "lammps": lmp})})
+    if args.heterogeneous:
+        case = case.model_copy(update={"sintering": case.sintering.model_copy(update={"heterogeneous": True})})
+    study = run_study(case, args.out, scheduler=None if args.scheduler == "none" else args.scheduler,
+                      workers=args.workers, progress=not args.quiet)
+    print_study(study)
+    return 0
+
+
+def print_study(study):
+    from ._common import print_window
+    print(f"optimal layer thickness {study['layer_thickness_mm']} mm, packing fraction "
+          f"{study['packing_fraction']}")
+    for name, s2 in study["sintering"].items():
+        print(f"--- sintering with {name} porosity {s2['porosity']:.3f}")
+        if "window" in s2:
+            print_window(s2["window"])
+        else:
+            print("  ", s2["error"])
+    for name, h in study.get("heterogeneous", {}).items():
+        lay = h["layer"]
+        print(f"--- sintering on the mapped {name} layer (u = {lay['speed_m_s']:g} m/s, "
+              f"t = {lay['layer_thickness_mm']:g} mm, packing {lay['packing_fraction']:.3f})")
+        if "window" in h:
+            print_window(h["window"])
+        else:
+            print("  ", h["error"])
+        hw = (h.get("homogeneous") or {}).get("window")
+        if hw is not None:
+            print(f"   (homogeneous bed of the same t and porosity: window E_P = "
+                  f"{hw['window']['energy_density_min_J_mm2']:.5f} .. {hw['window']['energy_density_max_J_mm2']:.5f} J/mm2)")
+    for n in study["notes"]:
+        print("note:", n)
+    print(f"report: {study['files']['report_html']}")

@@ -1,1 +1,0 @@
-"""CLI subcommands, discovered by pbfwindow.cli (one module per command)."""

@@ -1,0 +1,210 @@
+"""Plots of the sintering window: the (scan speed, power) plane and the melt-pool fits.
+
+Drawn on a bare matplotlib Figure with the Agg canvas (no pyplot, so importing
+this module never changes the caller's backend) and written atomically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..errors import InputError
+from ..io import atomic_path
+from .window import (
+    FIT_FORMS,
+    SPOT_DIAMETER_MM,
+    check_window,
+    fit_value,
+    melt_pool_arrays,
+)
+
+_LINE_STYLE = {
+    "depth_min": ("d = t", "tab:blue", "-"),
+    "depth_interior": ("d = 1.5 t (interior)", "tab:green", "-"),
+    "depth_max": ("d = 2 t", "tab:purple", "-"),
+    "peak_temperature_min": ("T_max = melt end", "tab:orange", "--"),
+    "peak_temperature_max": ("T_max = decomposition", "tab:red", "--"),
+}
+
+
+def _save(fig: Figure, path) -> Path:
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise InputError("plot path", str(path), "must end in .png")
+    FigureCanvasAgg(fig)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=130, bbox_inches="tight")
+    return path
+
+
+def _limits(window: Mapping, power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s) -> dict:
+    given = {"power_min_W": power_min_W, "power_max_W": power_max_W,
+             "speed_min_mm_s": speed_min_mm_s, "speed_max_mm_s": speed_max_mm_s}
+    stored = window.get("machine") or {}
+    return {k: (v if v is not None else stored.get(k)) for k, v in given.items()}
+
+
+def plot_window(window: Mapping, path, *, power_min_W=None, power_max_W=None, speed_min_mm_s=None,
+                speed_max_mm_s=None, specimens: Sequence[Mapping] | None = None,
+                title: str | None = None) -> Path:
+    """The window in the (scan speed mm/s, power W) plane.
+
+    Lines of constant E_P (P = E_P Phi v) for d = t, 1.5t, 2t and the T_max bounds,
+    the window shaded (darker where the machine limits allow it), the limits drawn
+    (default: those stored in window["machine"]), the contour and interior operating
+    points marked.  `specimens`: optional mappings with label, speed_mm_s, power_W.
+    """
+    window = check_window(window)
+    phi = float(window.get("spot_diameter_mm", SPOT_DIAMETER_MM))
+    lim = _limits(window, power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s)
+    e_min = window["window"]["energy_density_min_J_mm2"]
+    e_max = window["window"]["energy_density_max_J_mm2"]
+
+    speeds = [p.get("speed_mm_s") for p in (window["contour"], window["interior"])]
+    speeds += [s.get("speed_mm_s") for s in (specimens or [])]
+    speeds = [float(s) for s in speeds if s is not None]
+    if lim["speed_max_mm_s"]:
+        v_hi = 1.15 * lim["speed_max_mm_s"]
+    elif speeds:
+        v_hi = 1.3 * max(speeds)
+    else:
+        v_hi = 5000.0
+    if lim["power_max_W"]:
+        p_hi = 1.2 * lim["power_max_W"]
+    else:
+        p_hi = 1.2 * e_max * phi * v_hi
+    v = np.linspace(0.0, v_hi, 400)
+
+    fig = Figure(figsize=(10.0, 5.2))
+    ax = fig.add_subplot(1, 1, 1)
+    lo, hi = e_min * phi * v, e_max * phi * v
+    ax.fill_between(v, lo, hi, color="tab:green", alpha=0.15, lw=0,
+                    label=f"window {e_min:.4g}-{e_max:.4g} J/mm²")
+    v0 = lim["speed_min_mm_s"] or 0.0
+    v1 = lim["speed_max_mm_s"] or np.inf
+    p0 = lim["power_min_W"] or 0.0
+    p1 = lim["power_max_W"] or np.inf
+    lo_m, hi_m = np.maximum(lo, p0), np.minimum(hi, p1)
+    ok = (v >= v0) & (v <= v1) & (lo_m < hi_m)
+    if ok.any() and any(lim.values()):
+        ax.fill_between(v, lo_m, hi_m, where=ok, color="tab:green", alpha=0.35, lw=0,
+                        label="window within machine limits")
+    for key, c in (window.get("constraints") or {}).items():
+        e = c.get("energy_density_J_mm2")
+        if key not in _LINE_STYLE or not e or e <= 0:
+            continue
+        lab, col, ls = _LINE_STYLE[key]
+        ax.plot(v, e * phi * v, color=col, ls=ls, lw=1.3, label=f"{lab}: E_P = {e:.4g} J/mm²")
+    for k, ls in (("power_max_W", "-."), ("power_min_W", ":")):
+        if lim[k]:
+            ax.axhline(lim[k], color="k", ls=ls, lw=1.0, label=f"{k.replace('_W', '')} {lim[k]:g} W")
+    for k, ls in (("speed_max_mm_s", "-."), ("speed_min_mm_s", ":")):
+        if lim[k]:
+            ax.axvline(lim[k], color="0.3", ls=ls, lw=1.0,
+                       label=f"{k.replace('_mm_s', '')} {lim[k]:g} mm/s")
+    for name, mk in (("contour", "*"), ("interior", "D")):
+        pt = window[name]
+        if pt.get("speed_mm_s") is not None and pt.get("power_W") is not None:
+            ax.plot(pt["speed_mm_s"], pt["power_W"], mk, color="k", ms=10 if mk == "*" else 6,
+                    label=f"{name}: {pt['power_W']:.3g} W, {pt['speed_mm_s']:.4g} mm/s")
+    for s in specimens or []:
+        ax.plot(s["speed_mm_s"], s["power_W"], "o", mfc="none", mec="tab:brown", ms=7)
+        ax.annotate(str(s.get("label", "")), (s["speed_mm_s"], s["power_W"]),
+                    textcoords="offset points", xytext=(5, 4), fontsize=8, color="tab:brown")
+    ax.set_xlim(0.0, v_hi)
+    ax.set_ylim(0.0, p_hi)
+    ax.set_xlabel("scan speed v (mm/s)")
+    ax.set_ylabel("laser power P (W)")
+    ax.set_title(title or f"Sintering window, layer {window['layer_thickness_mm']:g} mm, "
+                          f"spot {phi:g} mm")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+_PANELS = (("width_mm", "melt width w (mm)"), ("depth_mm", "melt depth d (mm)"),
+           ("peak_temperature_C", "peak temperature T_max (°C)"), ("haz_mm", "HAZ Δm (mm)"))
+
+
+def plot_fits(rows, fits: Mapping, path, *, layer_thickness_mm: float | None = None,
+              ssr_C=None, spot_diameter_mm: float = SPOT_DIAMETER_MM) -> Path:
+    """w, d, T_max and HAZ against E_P: the melt pools, the fits and their R²."""
+    col = melt_pool_arrays(rows, spot_diameter_mm)
+    e = col["energy_density_J_mm2"]
+    ee = np.linspace(e.min(), e.max(), 200)
+    fig = Figure(figsize=(9.0, 7.0))
+    for i, (q, label) in enumerate(_PANELS):
+        ax = fig.add_subplot(2, 2, i + 1)
+        y = col[q]
+        shown = np.isfinite(y)
+        ax.plot(e[shown], y[shown], "o", color="k", ms=5, label="melt pools")
+        f = fits.get(q)
+        if f is not None:
+            form = f.get("form", FIT_FORMS[q])
+            eq = "a ln E + b" if form == "log" else "a E + b"
+            ax.plot(ee, fit_value(dict(f, form=form), ee), "-", color="tab:blue",
+                    label=f"{eq}: a={f['a']:.4g}, b={f['b']:.4g}, R²={f['r2']:.4f}")
+        if q == "depth_mm" and layer_thickness_mm:
+            for k, ls in ((1.0, ":"), (1.5, "-"), (2.0, ":")):
+                ax.axhline(k * layer_thickness_mm, color="tab:green", ls=ls, lw=1.0,
+                           label=f"{k:g} t = {k * layer_thickness_mm:.4g} mm")
+        if q == "peak_temperature_C" and ssr_C is not None:
+            ax.axhspan(float(ssr_C[0]), float(ssr_C[1]), color="tab:green", alpha=0.12,
+                       label=f"SSR {ssr_C[0]:g}-{ssr_C[1]:g} °C")
+        ax.set_xlabel("energy density E_P (J/mm²)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_validation(result: Mapping, path) -> Path:
+    """Relative density and tensile strength of the specimen points against E_P,
+    with the window shaded (the picture of `pbfwindow validate`)."""
+    pts = result["points"]
+    e = np.array([p["energy_density_J_mm2"] for p in pts])
+    w = result["window"]
+    fig = Figure(figsize=(9.0, 3.8))
+    for i, (key, sd, label) in enumerate((("relative_density_mean", "relative_density_sd", "relative density"),
+                                          ("tensile_MPa_mean", "tensile_MPa_sd", "tensile strength (MPa)"))):
+        ax = fig.add_subplot(1, 2, i + 1)
+        ax.axvspan(w["energy_density_min_J_mm2"], w["energy_density_max_J_mm2"], color="tab:green",
+                   alpha=0.15, label="predicted window")
+        y = np.array([p[key] if p[key] is not None else np.nan for p in pts], dtype=float)
+        s = np.array([p[sd] if p[sd] is not None else np.nan for p in pts], dtype=float)
+        inside = np.array([p["inside_window"] for p in pts])
+        for m, col, lab in ((inside, "tab:green", "inside"), (~inside, "tab:red", "outside")):
+            if m.any():
+                ax.errorbar(e[m], y[m], yerr=np.nan_to_num(s[m]), fmt="o", color=col, capsize=3, label=lab)
+        for p, xi, yi in zip(pts, e, y):
+            ax.annotate(str(p["point"]), (xi, yi), textcoords="offset points", xytext=(5, 4), fontsize=8)
+        ax.set_xlabel("energy density E_P (J/mm²)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def write_window_outputs(rows, window: Mapping, out_dir, *, plots: bool = True) -> dict[str, Path]:
+    """window.json (+ window.png, fits.png) into out_dir, each written atomically;
+    the JSON comes last, so its presence means the set is complete."""
+    from ..io import inside, write_json
+    from ..io import out_dir as _out_dir
+    root = _out_dir(out_dir)
+    paths = {}
+    if plots:
+        paths["window_png"] = plot_window(window, inside(root, "window.png"))
+        paths["fits_png"] = plot_fits(rows, window["fits"], inside(root, "fits.png"),
+                                      layer_thickness_mm=window.get("layer_thickness_mm"),
+                                      ssr_C=window.get("ssr_C"),
+                                      spot_diameter_mm=window.get("spot_diameter_mm", SPOT_DIAMETER_MM))
+    paths["window_json"] = write_json(inside(root, "window.json"), window)
+    return paths

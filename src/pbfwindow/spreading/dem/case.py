@@ -1,0 +1,100 @@
+"""The spreading case: every input of one DEM spreading run, validated, with defaults.
+
+Defaults are the benchmark case of issue 3 (METHOD 2.1 leaves L, w and D open):
+bed 3 mm x 0.5 mm (w ~ 10.7 D50), roller 5 mm, gap 0.13 mm, 0.2 m/s, 5 rad/s,
+3000 pile particles.  Load from TOML with `SpreadCase.from_toml(path)`; every
+key is a field name below.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ...errors import InputError
+
+
+class SpreadCase(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    material: str = "peek"
+    layer_thickness_m: float = Field(0.13e-3, gt=0)
+    speed_m_s: float = Field(0.2, gt=0)
+    omega_rad_s: float = Field(5.0, ge=0)
+    roller_diameter_m: float = Field(5e-3, gt=0)
+    bed_length_m: float = Field(3e-3, gt=0)
+    bed_width_m: float = Field(0.5e-3, gt=0)
+    particles: int = Field(3000, ge=1, le=5_000_000)   # pile particles of the sphere species
+    powder_mass_kg: Optional[float] = Field(None, gt=0)  # overrides `particles` if set
+    # powder dose / layer volume at tap density (overrides `particles`): the pile
+    # grows with t x travel x width, as a machine's dosing does
+    dose_factor: Optional[float] = Field(None, gt=0, le=20)
+    seed: int = Field(0, ge=0)
+    base: Literal["particles", "wall"] = "particles"
+    base_thickness_m: float = Field(0.06e-3, gt=0)     # fixed particle base height (z <= this)
+    time_step_s: Optional[float] = Field(None, gt=0)   # None: Rayleigh x safety
+    time_step_safety: float = Field(0.2, gt=0, le=1.0)
+    max_steps: Optional[int] = Field(None, ge=1)
+    shear_modulus_Pa: Optional[float] = Field(None, gt=0)  # overrides the material's [dem]
+    psd_truncation: tuple[float, float] = (0.01, 0.99)     # volume quantiles of the cut
+    fibre_coarse_grain: float = Field(1.0, ge=1.0, le=10.0)
+    rolling_model: Literal["constant", "epsd"] = "constant"
+    settle_time_s: float = Field(1.0e-3, ge=0)
+    final_settle_time_s: float = Field(0.3e-3, ge=0)
+    spread_distance_m: Optional[float] = Field(None, gt=0)  # roller axis travel; None = bed length
+    snapshots: int = Field(10, ge=0, le=10000)             # VTU snapshots during spreading
+    checkpoint_interval_steps: int = Field(50_000, ge=100)
+    skin_fraction: float = Field(0.2, gt=0, le=2.0)        # Verlet skin / smallest radius
+
+    @model_validator(mode="after")
+    def _geometry(self):
+        if self.layer_thickness_m >= 0.5 * self.roller_diameter_m:
+            raise ValueError(f"layer_thickness_m {self.layer_thickness_m} must be well below "
+                             f"the roller radius {0.5 * self.roller_diameter_m}")
+        if self.dose_factor is not None and self.powder_mass_kg is not None:
+            raise ValueError("give dose_factor or powder_mass_kg, not both")
+        lo, hi = self.psd_truncation
+        if not (0 < lo < 0.1 and 0.9 < hi < 1):
+            raise ValueError(f"psd_truncation {self.psd_truncation} needs 0 < lo < 0.1, 0.9 < hi < 1")
+        return self
+
+    @classmethod
+    def build(cls, **kw) -> "SpreadCase":
+        """Validated constructor that raises InputError (field, value, allowed)."""
+        try:
+            return cls(**kw)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            loc = ".".join(str(p) for p in err["loc"]) or "case"
+            raise InputError(loc, err.get("input"), err["msg"]) from None
+
+    @classmethod
+    def from_toml(cls, path, **overrides) -> "SpreadCase":
+        p = Path(path)
+        if not p.is_file():
+            raise InputError("--case", str(path), "file not found")
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise InputError("--case", str(path), f"is not valid TOML ({exc})") from None
+        data.update({k: v for k, v in overrides.items() if v is not None})
+        return cls.build(**data)
+
+    @property
+    def roller_radius_m(self) -> float:
+        return 0.5 * self.roller_diameter_m
+
+    @property
+    def travel_m(self) -> float:
+        """Distance the roller axis travels while spreading."""
+        return self.spread_distance_m if self.spread_distance_m is not None else self.bed_length_m
+
+    def dosed_mass_kg(self, tap_density_kg_m3: float) -> Optional[float]:
+        """Pile mass from the dose factor: dose x rho_tap x t x travel x width (None if unset)."""
+        if self.dose_factor is None:
+            return None
+        return (self.dose_factor * tap_density_kg_m3 * self.layer_thickness_m * self.travel_m
+                * self.bed_width_m)

@@ -1,0 +1,396 @@
+"""The DEM engine object: owns the arrays, neighbour lists, walls and the run loop.
+
+`Dem.run(steps)` calls the compiled `kernels.advance` in chunks; a chunk ends when
+a sphere has moved more than skin/2 since the last Verlet-list build, then the
+list is rebuilt (contact history carried over) and the blow-up guard checks the
+state.  Everything stays in numpy arrays; nothing loops per particle in Python.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...errors import InputError
+from . import kernels as K
+from .contact import HIST
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+@dataclass
+class Walls:
+    """Substrate plane z = 0 and the roller (cylinder along y, axis at x(t), z)."""
+
+    substrate: bool = True
+    roller: bool = False
+    roller_x0_m: float = 0.0       # axis x at time t = 0 of the engine clock
+    roller_z_m: float = 0.0        # axis height
+    roller_radius_m: float = 2.5e-3
+    speed_m_s: float = 0.0         # axis translation along +x
+    omega_rad_s: float = 0.0       # angular velocity vector = (0, -omega, 0)
+
+
+class BlowUpError(InputError):
+    """The run became unstable: too large a time step (or initial overlaps)."""
+
+
+def _chain_properties(pos, rad, mass):
+    """Mass-scaled centre, principal inertia and axis of a chain of equal spheres.
+
+    The union of overlapping spheres on a line is a solid of revolution; its
+    profile r(x) = max_k sqrt(r^2 - (x - x_k)^2) is integrated numerically, so
+    overlaps are not double counted.  Returns (com, Ip(3), axis(3), volume).
+    """
+    com = pos.mean(axis=0)
+    r = rad[0]
+    if len(rad) == 1:
+        return com, np.full(3, 0.4 * mass * r * r), np.array([1.0, 0.0, 0.0]), 4 / 3 * np.pi * r**3
+    axis = pos[-1] - pos[0]
+    axis = axis / np.linalg.norm(axis)
+    xs = (pos - com) @ axis
+    x = np.linspace(xs.min() - r, xs.max() + r, 4001)
+    prof2 = np.max(np.maximum(0.0, r * r - (x[:, None] - xs[None, :]) ** 2), axis=1)
+    vol = np.trapezoid(np.pi * prof2, x)
+    rho = mass / vol
+    i_ax = rho * np.trapezoid(0.5 * np.pi * prof2**2, x)
+    i_pp = rho * np.trapezoid(0.25 * np.pi * prof2**2 + np.pi * prof2 * x**2, x)
+    return com, np.array([i_ax, i_pp, i_pp]), axis, vol
+
+
+def _quat_from_x_axis(axis):
+    """Unit quaternion rotating the body x axis onto `axis`."""
+    ex = np.array([1.0, 0.0, 0.0])
+    c = float(np.dot(ex, axis))
+    if c < -1 + 1e-12:
+        return np.array([0.0, 0.0, 0.0, 1.0])
+    v = np.cross(ex, axis)
+    q = np.array([1.0 + c, v[0], v[1], v[2]])
+    return q / np.linalg.norm(q)
+
+
+def _qrot_np(q, v):
+    w, x, y, z = q
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return v @ R.T
+
+
+class Dem:
+    """A DEM system of spheres and rigid clumps with walls, ready to run."""
+
+    def __init__(self, position_m, radius_m, density_kg_m3, species, par, *, width_m,
+                 time_step_s, clump_id=None, fixed=None, velocity_m_s=None, walls=None,
+                 skin_m=None, rolling_model=0, gravity=GRAVITY, domain=None,
+                 max_speed_m_s=20.0, max_overlap_ratio=0.5, time_s=0.0):
+        pos = np.asarray(position_m, float).reshape(-1, 3)
+        n = len(pos)
+        rad = np.asarray(radius_m, float)
+        rho = np.broadcast_to(np.asarray(density_kg_m3, float), (n,))
+        spec = np.asarray(species, np.int64)
+        if not (width_m > 0):
+            raise InputError("width_m", width_m, "must be > 0")
+        if not (time_step_s > 0):
+            raise InputError("time_step_s", time_step_s, "must be > 0")
+        if np.any(~(rad > 0)):
+            raise InputError("radius_m", float(rad.min()), "every radius must be > 0")
+        if np.any(spec < 0) or np.any(spec >= par.shape[0] - 1):
+            raise InputError("species", int(spec.max()), f"must index 0..{par.shape[0] - 2}")
+        cid = -np.ones(n, np.int64) if clump_id is None else np.asarray(clump_id, np.int64)
+        fix = np.zeros(n, bool) if fixed is None else np.asarray(fixed, bool)
+        vel = np.zeros((n, 3)) if velocity_m_s is None else np.asarray(velocity_m_s, float)
+        # group spheres into bodies (free spheres one each, clumps by id, contiguous) and
+        # sort the bodies along a space-filling order of cells: neighbours sit close in
+        # memory, which keeps the contact loop in cache
+        bid = np.where(cid < 0, np.arange(n) + (cid.max() + 1 if n else 0), cid)
+        order = _spatial_order(pos, rad, bid)
+        key = np.where(cid < 0, -1 - np.arange(n), cid)[order]
+        newbody = np.r_[True, key[1:] != key[:-1]]
+        sbody = np.cumsum(newbody) - 1
+        nb = int(sbody[-1]) + 1 if n else 0
+        bs = np.r_[np.flatnonzero(newbody), n].astype(np.int64)
+        self.order = order                       # engine sphere k = input sphere order[k]
+        self.sx = pos[order].copy()
+        self.srad = rad[order].copy()
+        self.srho = rho[order].copy()
+        self.sspec = spec[order].copy()
+        self.scid = cid[order].copy()
+        self.sbody = sbody.astype(np.int64)
+        self.bs = bs
+        smass = 4.0 / 3.0 * np.pi * self.srad**3 * self.srho
+        self.bm = np.add.reduceat(smass, bs[:-1]) if n else np.zeros(0)
+        self.bx = np.zeros((nb, 3))
+        self.bv = np.zeros((nb, 3))
+        self.bL = np.zeros((nb, 3))
+        self.bq = np.tile([1.0, 0.0, 0.0, 0.0], (nb, 1))
+        self.bIp = np.zeros((nb, 3))
+        self.bfixed = np.zeros(nb, np.int8)
+        self.bactive = np.ones(nb, np.int8)
+        self.bisclump = (np.diff(bs) > 1).astype(np.int8)
+        self.soff = np.zeros((n, 3))
+        vs = vel[order]
+        fs = fix[order]
+        single = np.diff(bs) == 1
+        ib = np.flatnonzero(single)
+        s1 = bs[ib]
+        self.bx[ib] = self.sx[s1]
+        self.bv[ib] = vs[s1]
+        self.bIp[ib] = (0.4 * self.bm[ib] * self.srad[s1] ** 2)[:, None]
+        self.bfixed[ib] = fs[s1]
+        for b in np.flatnonzero(~single):   # clumps: a few per hundred spheres
+            sl = slice(bs[b], bs[b + 1])
+            p = self.sx[sl].copy()
+            p[:, 1] = p[0, 1] + (p[:, 1] - p[0, 1]) - width_m * np.round((p[:, 1] - p[0, 1]) / width_m)
+            com, Ip, axis, _ = _chain_properties(p, self.srad[sl], self.bm[b])
+            q = _quat_from_x_axis(axis)
+            self.bx[b] = com
+            self.bq[b] = q
+            self.bIp[b] = Ip
+            self.soff[sl] = _qrot_np(q * np.array([1, -1, -1, -1]), p - com)
+            self.bv[b] = np.average(vs[sl], axis=0, weights=smass[sl])
+            self.bfixed[b] = int(fs[sl].any())
+        self.bx[:, 1] -= width_m * np.floor(self.bx[:, 1] / width_m)
+        self.bf = np.zeros((nb, 3))
+        self.bt = np.zeros((nb, 3))
+        self.sv = np.zeros((n, 3))
+        self.sw = np.zeros((n, 3))
+        self.sarm = np.zeros((n, 3))
+        self.sinvm = np.where(self.bfixed[self.sbody] != 0, 0.0, 1.0 / self.bm[self.sbody])
+        self.sinvI = np.where(self.bfixed[self.sbody] != 0, 0.0,
+                              1.0 / (0.4 * smass * self.srad**2))
+        self.sf = np.zeros((n, 3))
+        self.st = np.zeros((n, 3))
+        self.whist = np.zeros((n, 2, HIST))
+        self.par = np.ascontiguousarray(par, float)
+        self.width = float(width_m)
+        self.dt = float(time_step_s)
+        self.time_s = float(time_s)
+        self.steps = 0
+        self.gravity = np.asarray(gravity, float)
+        self.walls = walls or Walls()
+        self.rolling_model = int(rolling_model)
+        rmin = float(self.srad.min()) if n else 1.0
+        self.skin = float(skin_m) if skin_m is not None else 0.2 * rmin
+        self.extra = self.skin + K.max_pulloff(self.par, float(self.srad.max()) if n else 1.0)
+        self.domain = np.array(domain if domain is not None else (-1e3, 1e3, -1e3, 1e3), float)
+        self.max_speed = float(max_speed_m_s)
+        self.max_overlap_ratio = float(max_overlap_ratio)
+        self.lost = 0
+        self.rebuilds = 0
+        self.sphere_steps = 0
+        self._place_spheres()
+        self.nstart = np.zeros(n + 1, np.int64)
+        self.nj = np.zeros(0, np.int64)
+        self.hist = np.zeros((0, HIST))
+        self.rebuild()
+        self._check_initial_overlap()
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def n_spheres(self) -> int:
+        return len(self.srad)
+
+    @property
+    def n_bodies(self) -> int:
+        return len(self.bm)
+
+    def _place_spheres(self):
+        arm = _qrot_np_many(self.bq[self.sbody], self.soff)
+        self.sarm[:] = arm
+        self.sx[:] = self.bx[self.sbody] + arm
+
+    def rebuild(self):
+        """Verlet list with skin; history of pairs still listed is kept."""
+        (self.nstart, self.nj, self.hist, self.tstart, self.tslot) = K.neighbour_list(
+            self.sx, self.srad, self.sbody, self.bfixed, self.bactive, self.width, self.extra,
+            self.nstart, self.nj, self.hist)
+        m = len(self.nj)
+        self.pf = np.zeros((m, 3))
+        self.pti = np.zeros((m, 3))
+        self.ptj = np.zeros((m, 3))
+        self.sx0 = self.sx.copy()
+        self.rebuilds += 1
+
+    def _overlaps(self):
+        i = np.repeat(np.arange(self.n_spheres), np.diff(self.nstart))
+        j = self.nj
+        d = self.sx[i] - self.sx[j]
+        d[:, 1] -= self.width * np.round(d[:, 1] / self.width)
+        ov = self.srad[i] + self.srad[j] - np.linalg.norm(d, axis=1)
+        return ov / np.minimum(self.srad[i], self.srad[j])
+
+    def _check_initial_overlap(self):
+        if len(self.nj):
+            ov = self._overlaps()
+            if ov.max() > 0.05:
+                k = int(np.argmax(ov))
+                raise InputError("initial overlap", f"{ov[k]:.3f} of the smaller radius",
+                                 "initial overlaps must stay below 0.05 radius; "
+                                 "place particles apart")
+
+    def kinetic_energy(self) -> float:
+        return float(K.kinetic_energy(self.bv, self.bL, self.bq, self.bm, self.bIp,
+                                      self.bfixed, self.bactive, self.bisclump))
+
+    def body_omega(self) -> np.ndarray:
+        """World angular velocity of every body."""
+        out = np.zeros_like(self.bL)
+        for b in np.flatnonzero(self.bisclump):
+            out[b] = K._omega_world(self.bq[b], self.bIp[b], self.bL[b])
+        s = self.bisclump == 0
+        out[s] = self.bL[s] / self.bIp[s, :1]
+        return out
+
+    def sphere_velocity(self) -> np.ndarray:
+        """Full-step sphere velocities v + omega x arm (input order)."""
+        w = self.body_omega()[self.sbody]
+        v = self.bv[self.sbody] + np.cross(w, self.sarm)
+        out = np.empty_like(v)
+        out[self.order] = v
+        return out
+
+    def sphere_positions(self) -> np.ndarray:
+        out = np.empty_like(self.sx)
+        out[self.order] = self.sx
+        return out
+
+    def set_body_velocity(self, v=None, omega=None):
+        """Set linear (N_b,3) and angular (N_b,3) velocities of the bodies."""
+        if v is not None:
+            self.bv[:] = v
+        if omega is not None:
+            om = np.broadcast_to(np.asarray(omega, float), self.bL.shape)
+            for b in range(self.n_bodies):
+                if self.bisclump[b]:
+                    # L = R I R^T omega
+                    q = self.bq[b]
+                    qc = q * np.array([1, -1, -1, -1])
+                    wb = _qrot_np(qc, om[b])
+                    self.bL[b] = _qrot_np(q, wb * self.bIp[b])
+                else:
+                    self.bL[b] = om[b] * self.bIp[b, 0]
+
+    # ------------------------------------------------------------------ running
+    parallel_min_spheres = 1500  # moving spheres; below this, thread start-up costs more than it saves
+
+    def run(self, steps: int, callback=None):
+        """Advance `steps` time steps (callback(self) after each chunk)."""
+        import numba
+        nt = numba.get_num_threads()
+        if np.count_nonzero(self.bfixed[self.sbody] == 0) < self.parallel_min_spheres:
+            numba.set_num_threads(1)
+        try:
+            self._run(int(steps), callback)
+        finally:
+            numba.set_num_threads(nt)
+
+    def _run(self, steps, callback):
+        left = steps
+        w = self.walls
+        while left > 0:
+            done, ov, lost = K.advance(
+                left, self.dt, self.time_s, self.gravity, self.width, self.skin,
+                self.rolling_model,
+                self.bx, self.bv, self.bL, self.bq, self.bm, self.bIp, self.bf, self.bt,
+                self.bfixed, self.bactive, self.bs, self.bisclump,
+                self.sx, self.sv, self.sw, self.srad, self.sspec, self.sbody, self.soff,
+                self.sarm, self.sinvm, self.sinvI, self.sf, self.st, self.sx0,
+                self.nstart, self.nj, self.hist, self.tstart, self.tslot, self.pf, self.pti,
+                self.ptj, self.whist, self.par, w.substrate, w.roller, w.roller_x0_m,
+                w.roller_z_m, w.roller_radius_m, w.speed_m_s, w.omega_rad_s, self.domain)
+            left -= done
+            self.steps += done
+            self.time_s += done * self.dt
+            self.sphere_steps += done * int(np.count_nonzero(
+                (self.bactive[self.sbody] != 0) & (self.bfixed[self.sbody] == 0)))
+            self.lost += lost
+            self._guard(ov)
+            if left > 0:
+                self.rebuild()
+            if callback is not None:
+                callback(self)
+
+    def _guard(self, overlap_ratio):
+        dt = self.dt
+        reason = None
+        if not (K.all_finite(self.bx) and K.all_finite(self.bv)):
+            reason = "NaN or infinite positions/velocities"
+        elif overlap_ratio > self.max_overlap_ratio:
+            reason = (f"overlap {overlap_ratio:.2f} of a radius exceeds "
+                      f"{self.max_overlap_ratio}")
+        else:
+            act = (self.bactive != 0) & (self.bfixed == 0)
+            vmax = float(np.sqrt((self.bv[act] ** 2).sum(axis=1)).max()) if act.any() else 0.0
+            if vmax > self.max_speed:
+                reason = f"speed {vmax:.3g} m/s exceeds {self.max_speed:.3g} m/s (kinetic energy explosion)"
+        if reason:
+            raise BlowUpError("time_step_s", dt,
+                              f"the run became unstable at t = {self.time_s:.4g} s: {reason}",
+                              hint=f"try time_step_s <= {dt / 4:.3g}")
+
+    # ------------------------------------------------------------------ restart
+    _SAVE = ("order", "sx", "srad", "srho", "sspec", "scid", "sbody", "bs", "bm", "bx", "bv",
+             "bL", "bq", "bIp", "bfixed", "bactive", "bisclump", "soff", "bf", "bt", "sv", "sw",
+             "sarm", "sinvm", "sinvI", "sf", "st", "whist", "par", "nstart", "nj", "hist",
+             "tstart", "tslot", "sx0", "domain", "gravity")
+
+    def state_arrays(self) -> dict:
+        d = {k: getattr(self, k) for k in self._SAVE}
+        d.update(scalars=np.array([self.width, self.dt, self.time_s, self.steps, self.skin,
+                                   self.extra, self.rolling_model, self.max_speed,
+                                   self.max_overlap_ratio, self.lost, self.sphere_steps,
+                                   self.rebuilds]))
+        w = self.walls
+        d["walls"] = np.array([w.substrate, w.roller, w.roller_x0_m, w.roller_z_m,
+                               w.roller_radius_m, w.speed_m_s, w.omega_rad_s], float)
+        return d
+
+    @classmethod
+    def from_arrays(cls, d: dict) -> "Dem":
+        self = cls.__new__(cls)
+        for k in cls._SAVE:
+            setattr(self, k, np.array(d[k]))
+        s = d["scalars"]
+        (self.width, self.dt, self.time_s) = float(s[0]), float(s[1]), float(s[2])
+        self.steps = int(s[3])
+        self.skin, self.extra = float(s[4]), float(s[5])
+        self.rolling_model = int(s[6])
+        self.max_speed, self.max_overlap_ratio = float(s[7]), float(s[8])
+        self.lost, self.sphere_steps, self.rebuilds = int(s[9]), int(s[10]), int(s[11])
+        w = d["walls"]
+        self.walls = Walls(bool(w[0]), bool(w[1]), *[float(v) for v in w[2:]])
+        m = len(self.nj)
+        self.pf = np.zeros((m, 3))
+        self.pti = np.zeros((m, 3))
+        self.ptj = np.zeros((m, 3))
+        return self
+
+
+def _spatial_order(pos, rad, bid):
+    """Sphere order: bodies sorted by the (x, z) cell of their mean position.
+
+    y is left out so that a shift across the periodic boundary keeps the order
+    (and hence the floating-point summation order) unchanged.
+    """
+    n = len(pos)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    ub, inv = np.unique(bid, return_inverse=True)
+    cnt = np.bincount(inv)
+    centre = np.stack([np.bincount(inv, pos[:, k]) / cnt for k in range(3)], axis=1)
+    c = 2.0 * float(rad.max())
+    cell = np.floor((centre - centre.min(axis=0)) / c).astype(np.int64)
+    body_rank = np.lexsort((np.arange(len(ub)), cell[:, 2], cell[:, 0]))
+    rank = np.empty(len(ub), np.int64)
+    rank[body_rank] = np.arange(len(ub))
+    return np.lexsort((np.arange(n), rank[inv]))
+
+
+def _qrot_np_many(q, v):
+    """Rotate each row of v by the matching quaternion row of q."""
+    w = q[:, :1]
+    u = q[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)

@@ -1,0 +1,505 @@
+"""The spreading scenario: factory -> settle -> spread -> settle, with outputs.
+
+Geometry (shared with the LAMMPS backend and the layer analysis): substrate at
+z = 0; fixed base particles in 0 <= z <= base_top_m (base = "particles", the
+default: every layer but the first is spread onto powder, METHOD 2.1), or the
+smooth substrate (base = "wall", base_top_m = 0); roller lowest point at
+z = base_top_m + layer_thickness_m, axis along y, starting at x = 0 and moving
+along +x at speed_m_s with angular velocity (0, -omega, 0) (counter-rotation);
+bed x in [0, bed_length_m], y in [0, bed_width_m) periodic; the pile is
+deposited in front (+x) of the roller.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import InputError
+from ...io import atomic_path, inside, load_npz, out_dir as make_out_dir, save_npz, write_json, write_text
+from ...particles import ParticleState
+from .case import SpreadCase
+from .engine import Dem, Walls
+from .factory import deposit, fibre_chain, union_volume_chain
+from .params import DemMaterial, load_dem, pair_table, rayleigh_time_step
+from .psd import fit_psd
+
+SOLID_FRACTION_GUESS = 0.33     # packing of the deposited pile, to size its box
+
+
+@dataclass
+class SpreadResult:
+    out_dir: Path
+    layer: ParticleState
+    summary: dict = field(default_factory=dict)
+
+    @property
+    def wall_s(self) -> float:
+        return self.summary["wall_s"]
+
+    @property
+    def sphere_steps_per_s(self) -> float:
+        return self.summary["sphere_steps_per_s"]
+
+
+# ----------------------------------------------------------------------------- powder
+def _species_psds(case: SpreadCase, dem: DemMaterial):
+    out = []
+    for s in dem.species:
+        psd = fit_psd(s.d10_um * 1e-6, s.d50_um * 1e-6, s.d90_um * 1e-6, tuple(case.psd_truncation))
+        out.append(psd)
+    return out
+
+
+def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
+    """Pile bodies: list of (offsets (n,3), radii (n,), species, effective density).
+
+    `particles` counts the bodies of the first sphere species; the other species
+    are added by mass fraction (or everything from `powder_mass_kg`).  Fibres
+    (coarse-grained by `fibre_coarse_grain` = c: diameter and length x c, count
+    / c^3, same mass) are chains of overlapping spheres.
+    """
+    psds = _species_psds(case, dem)
+    sph = [k for k, s in enumerate(dem.species) if s.shape == "sphere"]
+    if case.dose_factor is not None:
+        from ...materials import load_material
+        total = case.dosed_mass_kg(load_material(case.material).powder.tap_density_kg_m3)
+    elif case.powder_mass_kg is not None:
+        total = case.powder_mass_kg
+    else:
+        if not sph:
+            raise InputError("particles", case.particles,
+                             "counts sphere particles; this material has none: give powder_mass_kg")
+        k0 = sph[0]
+        s0 = dem.species[k0]
+        if s0.mass_fraction <= 0:
+            raise InputError("particles", case.particles, f"species {s0.name} has mass fraction 0")
+        total = case.particles * psds[k0].mean_volume_m3() * s0.density_kg_m3 / s0.mass_fraction
+    bodies = []
+    cg = case.fibre_coarse_grain
+    order = list(range(len(dem.species)))
+    counted = case.powder_mass_kg is None and case.dose_factor is None
+    if counted:                           # the counted species first: its realised mass
+        order.remove(sph[0])              # sets the others' (exact blend fractions)
+        order.insert(0, sph[0])
+    for k in order:
+        s, psd = dem.species[k], psds[k]
+        mass_k = total * s.mass_fraction
+        if mass_k <= 0:
+            continue
+        if s.shape == "sphere":
+            first = counted and k == sph[0]
+            n = case.particles if first else \
+                max(1, int(round(mass_k / (s.density_kg_m3 * psd.mean_volume_m3()))))
+            d_s = psd.sample(n, rng)
+            for d in d_s:
+                bodies.append((np.zeros((1, 3)), np.array([0.5 * d]), k, s.density_kg_m3))
+            if first:
+                total = float(np.sum(np.pi / 6 * d_s**3)) * s.density_kg_m3 / s.mass_fraction
+        else:
+            df = s.fibre_diameter_um * 1e-6 * cg
+            got = 0.0
+            while got < mass_k:
+                L = float(psd.sample(1, rng)[0]) * cg
+                off = fibre_chain(L, df)
+                r = 0.5 * df
+                v_union = union_volume_chain(off, r) if len(off) > 1 else 4 / 3 * np.pi * r**3
+                rho_eff = s.density_kg_m3 * v_union / (len(off) * 4 / 3 * np.pi * r**3)
+                bodies.append((off, np.full(len(off), r), k, rho_eff))
+                got += s.density_kg_m3 * v_union
+    order = rng.permutation(len(bodies))
+    return [bodies[i] for i in order]
+
+
+def _pile_length(bulk_volume_m3: float, width: float, radius: float, gap: float,
+                 height: float) -> float:
+    """Length of the deposition box in front of the roller (axis at x = 0).
+
+    Solves  width * int_0^L h(x) dx = bulk volume  with h(x) = min(height, the
+    roller's lower surface above the base) so that the deposited pile is a heap
+    of about `height` leaning on the roller, not a pre-spread sheet.
+    """
+    x = np.linspace(0.0, radius + 20 * height + bulk_volume_m3 / (width * height), 20001)
+    under = np.where(x < radius, gap + radius - np.sqrt(np.maximum(0.0, radius**2 - x**2)), np.inf)
+    h = np.minimum(height, under)
+    area = np.concatenate([[0.0], np.cumsum(0.5 * (h[1:] + h[:-1]) * np.diff(x))])
+    return float(np.interp(bulk_volume_m3 / width, area, x))
+
+
+# ----------------------------------------------------------------------------- set-up
+@dataclass
+class Setup:
+    case: SpreadCase
+    dem: DemMaterial
+    par: np.ndarray
+    dt: float
+    rayleigh_s: float
+    base_top: float
+    roller_z: float
+    pile_length: float
+    engine: Dem
+
+
+def _coarse_grain_scale(dem: DemMaterial, cg: float) -> np.ndarray:
+    """Surface energy factors for coarse-grained fibres: pairs with a fibre x c.
+
+    Rule (Bierwisch et al. 2009 style, stress-preserving): sizes x c, density,
+    moduli, friction, restitution unchanged; cohesion force per contact must
+    scale as c^2 like gravity (mass c^3 / area), and pull-off 1.5 pi w R* ~ w c,
+    so w -> w c.
+    """
+    S = len(dem.species)
+    sc = np.ones((S + 1, S + 1))
+    if cg != 1.0:
+        for i, s in enumerate(dem.species):
+            if s.shape == "fibre":
+                sc[i, :] *= cg
+                sc[:, i] *= cg
+                sc[i, i] /= cg
+    return sc
+
+
+def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
+    """Factory: base (fixed particles or wall) and deposited pile, engine ready to settle."""
+    dem = load_dem(case.material, case.shear_modulus_Pa)
+    par = pair_table(dem, _coarse_grain_scale(dem, case.fibre_coarse_grain))
+    rng = np.random.default_rng(case.seed)
+    W, L, R = case.bed_width_m, case.bed_length_m, case.roller_radius_m
+    bodies = make_powder(case, dem, rng)
+    psds = _species_psds(case, dem)
+    # --- time step from the smallest sphere (Rayleigh) ---
+    rmin = min(float(b[1].min()) for b in bodies)
+    rho_min = min(dem.species[b[2]].density_kg_m3 for b in bodies)
+    base_psd = None
+    if case.base == "particles":
+        k0 = next(k for k, s in enumerate(dem.species) if s.shape == "sphere") \
+            if any(s.shape == "sphere" for s in dem.species) else 0
+        base_psd = (k0, psds[k0])
+        rmin = min(rmin, 0.5 * psds[k0].d_min_m)
+    dmin_all = 2.0 * rmin
+    if case.layer_thickness_m <= dmin_all:
+        raise InputError("layer_thickness_m", case.layer_thickness_m,
+                         f"must exceed the smallest particle diameter {dmin_all:.3g} m")
+    dt_r = rayleigh_time_step(rmin, rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
+    if case.time_step_s is not None:
+        if case.time_step_s > dt_r:
+            raise InputError("time_step_s", case.time_step_s,
+                             f"must not exceed the Rayleigh limit {dt_r:.3g} s of the smallest "
+                             f"sphere (r = {rmin:.3g} m); {case.time_step_safety} x that is the default")
+        dt = case.time_step_s
+    else:
+        dt = case.time_step_safety * dt_r
+    # --- base ---
+    pos_l, rad_l, rho_l, spec_l, cid_l, fix_l = [], [], [], [], [], []
+    base_top = 0.0
+    h = case.base_thickness_m
+    solid_vol = sum(len(b[1]) * 4 / 3 * np.pi * b[1][0] ** 3 * b[3] / dem.species[b[2]].density_kg_m3
+                    for b in bodies)
+    pile_h = max(0.4e-3, 4 * case.layer_thickness_m)
+    pile_len = _pile_length(solid_vol / SOLID_FRACTION_GUESS, W, R, case.layer_thickness_m, pile_h)
+    x_base = (-0.5e-3, L + pile_len + 0.5e-3)
+    if case.base == "particles":
+        k0, psd0 = base_psd
+        if h <= psd0.d_min_m:
+            raise InputError("base_thickness_m", h, f"must exceed the smallest diameter {psd0.d_min_m:.3g} m")
+        nbase = int(1.6 * 0.35 * (x_base[1] - x_base[0]) * W * h / psd0.mean_volume_m3()) + 1
+        d = psd0.sample(nbase, rng)
+        d = d[d < h]
+        bpos = deposit([(np.zeros((1, 3)), np.array([0.5 * x])) for x in d], x_base, W, rng,
+                       candidates=8)
+        keep = np.isfinite(bpos[:, 0]) & (bpos[:, 2] + 0.5 * d <= h)
+        bpos, d = bpos[keep], d[keep]
+        base_top = h
+        pos_l.append(bpos)
+        rad_l.append(0.5 * d)
+        rho_l.append(np.full(len(d), dem.species[k0].density_kg_m3))
+        spec_l.append(np.full(len(d), k0))
+        cid_l.append(-np.ones(len(d), np.int64))
+        fix_l.append(np.ones(len(d), bool))
+    roller_z = base_top + case.layer_thickness_m + R
+    # --- pile ---
+    ppos = deposit([(b[0], b[1]) for b in bodies], (0.0, pile_len), W, rng,
+                   existing_pos=np.concatenate(pos_l) if pos_l else None,
+                   existing_rad=np.concatenate(rad_l) if rad_l else None,
+                   candidates=6, roller=(R, 0.0, roller_z))
+    sstart = np.cumsum([0] + [len(b[1]) for b in bodies])
+    for attempt in range(6):       # bodies that found no place: a longer box, same rng stream
+        bad = [i for i in range(len(bodies)) if not np.isfinite(ppos[sstart[i]:sstart[i + 1], 0]).all()]
+        if not bad:
+            break
+        good = np.isfinite(ppos[:, 0])
+        ex = np.concatenate(pos_l + [ppos[good]]) if pos_l else ppos[good]
+        er = np.concatenate(rad_l + [np.concatenate([b[1] for b in bodies])[good]])
+        pile_len *= 1.5
+        redo = deposit([(bodies[i][0], bodies[i][1]) for i in bad], (0.0, pile_len), W, rng,
+                       existing_pos=ex, existing_rad=er, candidates=6, roller=(R, 0.0, roller_z))
+        k = 0
+        for i in bad:
+            n = sstart[i + 1] - sstart[i]
+            ppos[sstart[i]:sstart[i + 1]] = redo[k:k + n]
+            k += n
+    nlost = 0
+    cid = 0
+    s = 0
+    for b in bodies:
+        n = len(b[1])
+        p = ppos[s:s + n]
+        s += n
+        if not np.isfinite(p[:, 0]).all():
+            nlost += 1
+            continue
+        pos_l.append(p)
+        rad_l.append(b[1])
+        rho_l.append(np.full(n, b[3]))
+        spec_l.append(np.full(n, b[2]))
+        if n > 1:
+            cid_l.append(np.full(n, cid, np.int64))
+            cid += 1
+        else:
+            cid_l.append(-np.ones(1, np.int64))
+        fix_l.append(np.zeros(n, bool))
+    if nlost:
+        raise InputError("particles", case.particles,
+                         f"{nlost} bodies found no place in the pile box of {pile_len:.3g} m")
+    walls = Walls(substrate=True, roller=True, roller_x0_m=0.0, roller_z_m=roller_z,
+                  roller_radius_m=R, speed_m_s=0.0, omega_rad_s=0.0)
+    vmax = 20.0 * (case.speed_m_s + case.omega_rad_s * R) + 1.0
+    domain = (-R - 2e-3, L + pile_len + R + 5e-3, -1e-3, 0.05)
+    eng = Dem(np.concatenate(pos_l), np.concatenate(rad_l), np.concatenate(rho_l),
+              np.concatenate(spec_l), par, width_m=W, time_step_s=dt,
+              clump_id=np.concatenate(cid_l), fixed=np.concatenate(fix_l), walls=walls,
+              skin_m=case.skin_fraction * rmin,
+              rolling_model=0 if case.rolling_model == "constant" else 1,
+              domain=domain, max_speed_m_s=vmax)
+    return Setup(case, dem, par, dt, dt_r, base_top, roller_z, pile_len, eng)
+
+
+def _state(setup: Setup, complete: bool, meta: dict | None = None) -> ParticleState:
+    """ParticleState of the active spheres (input order), lost bodies left out."""
+    e = setup.engine
+    act = np.empty(e.n_spheres, bool)
+    act[e.order] = e.bactive[e.sbody] != 0
+    pos = e.sphere_positions()
+    vel = e.sphere_velocity()
+    rad = np.empty(e.n_spheres)
+    rad[e.order] = e.srad
+    rho = np.empty(e.n_spheres)
+    rho[e.order] = e.srho
+    spec = np.empty(e.n_spheres, np.int64)
+    spec[e.order] = e.sspec
+    cid = np.empty(e.n_spheres, np.int64)
+    cid[e.order] = e.scid
+    fix = np.empty(e.n_spheres, bool)
+    fix[e.order] = e.bfixed[e.sbody] != 0
+    c = setup.case
+    m = {"time_step_s": setup.dt, "roller_x_m": e.walls.roller_x0_m + e.walls.speed_m_s * e.time_s,
+         "roller_z_m": setup.roller_z, "roller_radius_m": c.roller_radius_m,
+         "speed_m_s": c.speed_m_s, "omega_rad_s": c.omega_rad_s, "material": c.material,
+         "base": c.base, "steps": e.steps, "particles_lost": e.lost}
+    m.update(meta or {})
+    return ParticleState(position_m=pos[act], radius_m=rad[act], density_kg_m3=rho[act],
+                         velocity_m_s=vel[act], clump_id=cid[act], species=spec[act],
+                         species_names=setup.dem.names, fixed=fix[act],
+                         box_m=(0.0, c.bed_length_m, 0.0, c.bed_width_m), substrate_z_m=0.0,
+                         base_top_m=setup.base_top, layer_thickness_m=c.layer_thickness_m,
+                         time_s=e.time_s, complete=complete, meta=m)
+
+
+def prepare_pile(case: SpreadCase, progress: bool = False) -> ParticleState:
+    """Factory + settle: the pile (and fixed base) at rest before spreading.
+
+    meta holds roller_x0_m (axis x at the start of spreading), roller_z_m and
+    time_step_s, so another engine (LAMMPS backend) can spread the same pile.
+    """
+    setup = build_setup(case)
+    n = int(round(case.settle_time_s / setup.dt))
+    setup.engine.run(n)
+    return _state(setup, complete=False, meta={"stage": "settled_pile", "roller_x0_m": 0.0})
+
+
+# ----------------------------------------------------------------------------- outputs
+def write_vtu(path, state: ParticleState):
+    """Spheres as VTK unstructured-grid vertices (radius, velocity, ... as point data)."""
+    import meshio
+    n = state.n
+    mesh = meshio.Mesh(state.position_m, [("vertex", np.arange(n).reshape(-1, 1))],
+                       point_data={"radius_m": state.radius_m, "velocity_m_s": state.velocity_m_s,
+                                   "species": state.species.astype(np.int32),
+                                   "clump_id": state.clump_id.astype(np.int32),
+                                   "fixed": state.fixed.astype(np.int32)})
+    with atomic_path(path) as tmp:
+        meshio.write(str(tmp), mesh, file_format="vtu")
+
+
+def _write_pvd(path, entries):
+    lines = ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="0.1">', "<Collection>"]
+    for t, name in entries:
+        lines.append(f'<DataSet timestep="{t:.9g}" part="0" file="{name}"/>')
+    lines += ["</Collection>", "</VTKFile>", ""]
+    write_text(path, "\n".join(lines))
+
+
+def _case_hash(case: SpreadCase) -> str:
+    d = case.model_dump()
+    d.pop("max_steps", None)
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# ----------------------------------------------------------------------------- the run
+def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = True) -> SpreadResult:
+    """Run factory -> settle -> spread -> settle and write the results into out_dir.
+
+    Writes layer.npz (ParticleState, complete=True unless stopped by max_steps),
+    summary.json, mid_spread.npz (velocities around the roller at mid-spread),
+    snapshots/*.vtu + snapshots.pvd, checkpoint.npz + checkpoint_engine.npz.
+    `resume=True` continues from the checkpoint to the same result.
+    """
+    out = make_out_dir(out_dir)
+    ck_state, ck_eng = inside(out, "checkpoint.npz"), inside(out, "checkpoint_engine.npz")
+    snapdir = inside(out, "snapshots")
+    chash = _case_hash(case)
+    t_wall0 = time.perf_counter()
+    prev_wall = 0.0
+    snaps: list = []
+    if resume and ck_eng.is_file():
+        d = load_npz(ck_eng, "engine checkpoint")
+        info = json.loads(str(d.pop("run_info")))
+        if info["case_hash"] != chash:
+            raise InputError("--resume", str(out), "the checkpoint belongs to a different case")
+        eng = Dem.from_arrays(d)
+        dem = load_dem(case.material, case.shear_modulus_Pa)
+        setup = Setup(case, dem, eng.par, eng.dt, info["rayleigh_s"], info["base_top"],
+                      info["roller_z"], info["pile_length"], eng)
+        prev_wall = info["wall_s"]
+        snaps = [tuple(s) for s in info["snapshots"]]
+        step_sphere_wall = info["step_wall_s"]
+    else:
+        setup = build_setup(case)
+        eng = setup.engine
+        step_sphere_wall = 0.0
+    dt = setup.dt
+    n_settle = int(round(case.settle_time_s / dt))
+    travel = case.travel_m
+    n_spread = max(1, int(round(travel / case.speed_m_s / dt)))
+    n_final = int(round(case.final_settle_time_s / dt))
+    n_total = n_settle + n_spread + n_final
+    stop_at = min(n_total, case.max_steps) if case.max_steps else n_total
+    events = {n_settle, n_settle + n_spread, n_total, stop_at, n_settle + n_spread // 2}
+    if case.snapshots:
+        for k in range(1, case.snapshots + 1):
+            events.add(n_settle + (n_spread * k) // case.snapshots)
+    snap_steps = {n_settle + (n_spread * k) // case.snapshots for k in range(1, case.snapshots + 1)} \
+        if case.snapshots else set()
+    snap_steps |= {0, n_settle, n_total}
+    events |= set(range(case.checkpoint_interval_steps, n_total, case.checkpoint_interval_steps))
+    events = sorted(e for e in events if e <= stop_at)
+
+    def set_walls(k):
+        w = eng.walls
+        if n_settle <= k < n_settle + n_spread:
+            w.speed_m_s, w.omega_rad_s = case.speed_m_s, case.omega_rad_s
+            w.roller_x0_m = -case.speed_m_s * n_settle * dt   # axis at x = 0 when spreading starts
+        else:
+            x = 0.0 if k < n_settle else travel
+            w.speed_m_s, w.omega_rad_s, w.roller_x0_m = 0.0, 0.0, x
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=stop_at, initial=eng.steps, unit="step", dynamic_ncols=True,
+                   desc="spread", mininterval=1.0)
+
+    def cb(e):
+        if bar is not None:
+            bar.n = e.steps
+            bar.set_postfix_str(f"t_sim={e.time_s * 1e3:.3f} ms", refresh=False)
+            bar.refresh()
+
+    def snapshot(k):
+        name = f"dem_{k:010d}.vtu"
+        write_vtu(inside(snapdir, name), _state(setup, complete=False))
+        if not any(s[1] == f"snapshots/{name}" for s in snaps):
+            snaps.append((eng.time_s, f"snapshots/{name}"))
+        _write_pvd(inside(out, "snapshots.pvd"), snaps)
+
+    if eng.steps == 0 and 0 in snap_steps:
+        snapshot(0)
+    try:
+        for ev in events:
+            if ev <= eng.steps:
+                continue
+            while eng.steps < ev:
+                # walls are constant within a phase: split at phase boundaries
+                k = eng.steps
+                set_walls(k)
+                nxt = min(ev, n_settle if k < n_settle else
+                          (n_settle + n_spread if k < n_settle + n_spread else n_total))
+                t0 = time.perf_counter()
+                eng.run(nxt - k, callback=cb)
+                if n_settle <= k < n_settle + n_spread:
+                    step_sphere_wall += time.perf_counter() - t0
+            k = eng.steps
+            if k == n_settle + n_spread // 2:
+                _state(setup, complete=False, meta={"stage": "mid_spread"}).save(
+                    inside(out, "mid_spread.npz"))
+            if k in snap_steps:
+                snapshot(k)
+            if k % case.checkpoint_interval_steps == 0 and k < stop_at:
+                info = {"case_hash": chash, "rayleigh_s": setup.rayleigh_s,
+                        "base_top": setup.base_top, "roller_z": setup.roller_z,
+                        "pile_length": setup.pile_length, "snapshots": snaps,
+                        "wall_s": prev_wall + time.perf_counter() - t_wall0,
+                        "step_wall_s": step_sphere_wall}
+                _state(setup, complete=False, meta={"stage": "checkpoint"}).save(ck_state)
+                arr = eng.state_arrays()
+                arr["run_info"] = np.array(json.dumps(info))
+                save_npz(ck_eng, **arr)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = prev_wall + time.perf_counter() - t_wall0
+    complete = eng.steps >= n_total
+    if eng.lost:
+        warnings.warn(f"{eng.lost} particle(s) left the domain and were removed from the run "
+                      "(counted in summary.json particles_lost)")
+    layer = _state(setup, complete=complete, meta={"stage": "layer" if complete else "stopped_early"})
+    layer.save(inside(out, "layer.npz"))
+    moving = (eng.bfixed == 0)
+    spread_steps = max(0, min(eng.steps, n_settle + n_spread) - n_settle)
+    nmov_sph = int(np.count_nonzero(eng.bfixed[eng.sbody] == 0))
+    try:
+        import numba
+        threads = numba.get_num_threads()
+    except Exception:  # pragma: no cover
+        threads = 1
+    summary = {
+        "particles": int(np.count_nonzero(moving)),
+        "spheres": nmov_sph,
+        "base_particles": int(np.count_nonzero(~moving)),
+        "clumps": int(np.count_nonzero(eng.bisclump & moving)),
+        "steps": int(eng.steps),
+        "steps_settle": n_settle, "steps_spread": n_spread, "steps_final_settle": n_final,
+        "time_step_s": dt,
+        "rayleigh_time_step_s": setup.rayleigh_s,
+        "simulated_time_s": eng.time_s,
+        "wall_s": wall,
+        "sphere_steps_per_s": (nmov_sph * spread_steps / step_sphere_wall) if step_sphere_wall > 0
+        else (eng.sphere_steps / wall if wall > 0 else 0.0),
+        "particles_lost": int(eng.lost),
+        "neighbour_rebuilds": int(eng.rebuilds),
+        "complete": bool(complete),
+        "base_top_m": setup.base_top,
+        "layer_thickness_m": case.layer_thickness_m,
+        "roller_z_m": setup.roller_z,
+        "pile_length_m": setup.pile_length,
+        "threads": threads,
+        "case": case.model_dump(),
+    }
+    write_json(inside(out, "summary.json"), summary)
+    return SpreadResult(out, layer, summary)

@@ -1,0 +1,425 @@
+"""Quality of a spread layer (METHOD 2.3): density, uniformity, surface profile.
+
+Definitions (reported with every result):
+
+* **Layer slab.**  The layer is the powder between its lower boundary z_lo and
+  z_hi = base_top_m + layer_thickness_m (the roller gap).  z_lo is
+  `state.base_top_m` when the state has a fixed particle base (its particles are
+  never counted, not even the parts that rise above z_lo), and
+  `state.substrate_z_m` when it has none (the powder was spread on the smooth
+  wall, where the two coincide).  Layer powder that sinks into the valleys of a
+  particle base below z_lo is outside the slab.
+* **Central stable region.**  In x: the spread extent [x_s, x_e] shrunk by
+  `margin_fraction` (default 0.2) of its length at each end.  x_s, x_e are the
+  state's meta `spread_start_x_m` / `spread_end_x_m` when the DEM run recorded
+  them; otherwise the x-range covered by layer powder (non-base spheres reaching
+  into the slab); x_e is also cut at meta `roller_x_m` (the roller's final
+  position: the pile in front of it is not layer).  In y: the full periodic
+  width of the box (periodic, so it has no edges); without a valid box, the
+  powder's y-extent.  An explicit `region=(x0, x1, y0, y1)` overrides both.
+* **Sub-regions.**  An nx x ny grid (default 3 x 3) of equal boxes, each spanning
+  the slab.  Omega_k is numbered along x (the spreading direction) first:
+  k = 1 + ix + nx * iy.  Density = mass inside / box volume, with straddling
+  spheres split by their exact volume inside (sphere-box intersection); a
+  sphere crossing the periodic y boundary contributes its part at the other side.
+* **Packing fraction.**  Solid volume fraction of each sub-region: the mass of
+  each species inside divided by that species' solid density (from the
+  material's DEM species, else the material's solid density, else the largest
+  effective density of the species' free spheres in the state), averaged over
+  the sub-regions.  The mean density over the packing fraction is the effective
+  solid density of the layer's mix.
+* **Standard deviation** of the nine densities is the sample SD (ddof = 1).
+* **Surface.**  Height map of the highest layer-sphere surface point above each
+  cell centre of a fine grid over the central region (step default 1/4 of the
+  median layer sphere radius); a cell no layer sphere covers has height z_lo.
+  A plane z = a + b x + c y is fitted by least squares and removed: Sa = mean
+  |residual|, Sq = RMS residual, peak-to-valley = max - min residual.  A cell is
+  bare (apparent pore: no new powder above the base) when its height is at most
+  z_lo + `bare_tolerance_m` (default 1/10 of the median layer sphere radius).
+  Any random packing has such see-through gaps between neighbours; a *defect*
+  is a bare patch a particle would fit in: `bare_patch_fraction` is the area of
+  the bare cells' morphological opening with a disc of the layer's volume-median
+  diameter (D50, `patch_diameter_m` to set another).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...errors import InputError
+from ...particles import ParticleState
+from .geometry import height_map, region_masses
+
+DEFINITIONS = {
+    "layer_lower_boundary": "state.base_top_m when the state has fixed base particles (never counted), "
+                            "else state.substrate_z_m",
+    "layer_upper_boundary": "base_top_m + layer_thickness_m (the roller gap)",
+    "central_region_x": "spread extent (meta spread_start_x_m/spread_end_x_m, else x-range of layer "
+                        "powder, cut at meta roller_x_m) shrunk by margin_fraction of its length at each end",
+    "central_region_y": "full periodic box width",
+    "subregion_numbering": "Omega_k, k = 1 + ix + nx*iy (x = spreading direction first)",
+    "boundary_spheres": "mass split by the exact sphere-box intersection volume; y-periodic images counted",
+    "density_sd": "sample standard deviation (ddof=1) of the sub-region densities",
+    "packing_fraction": "mean over sub-regions of sum(species mass inside / species solid density) / volume",
+    "surface": "height map of the highest layer-sphere point per grid cell (z_lo where none); "
+               "least-squares plane removed; Sa = mean |dev|, Sq = RMS dev, peak_to_valley = max - min",
+    "bare_fraction": "fraction of grid cells with height <= z_lo + bare_tolerance",
+    "bare_patch_fraction": "fraction of the area in bare patches that hold a disc of the layer's "
+                           "volume-median diameter (morphological opening of the bare cells)",
+}
+
+
+@dataclass
+class SubRegion:
+    name: str
+    x_m: tuple[float, float]
+    y_m: tuple[float, float]
+    z_m: tuple[float, float]
+    mass_kg: float
+    density_kg_m3: float
+    packing_fraction: float
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "x_min_m": self.x_m[0], "x_max_m": self.x_m[1],
+            "y_min_m": self.y_m[0], "y_max_m": self.y_m[1],
+            "z_min_m": self.z_m[0], "z_max_m": self.z_m[1],
+            "mass_kg": self.mass_kg,
+            "density_g_cm3": self.density_kg_m3 / 1000.0,
+            "packing_fraction": self.packing_fraction,
+        }
+
+
+@dataclass
+class SurfaceProfile:
+    sa_m: float
+    sq_m: float
+    peak_to_valley_m: float
+    bare_fraction: float
+    mean_height_above_base_m: float
+    step_m: float
+    bare_tolerance_m: float
+    plane_slope: tuple[float, float]       # dz/dx, dz/dy of the fitted plane
+    bare_patch_fraction: float = 0.0       # bare area in patches that hold a disc of patch_diameter
+    patch_diameter_m: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {
+            "sa_um": self.sa_m * 1e6, "sq_um": self.sq_m * 1e6,
+            "peak_to_valley_um": self.peak_to_valley_m * 1e6,
+            "bare_fraction": self.bare_fraction,
+            "mean_height_above_base_um": self.mean_height_above_base_m * 1e6,
+            "grid_step_um": self.step_m * 1e6,
+            "bare_tolerance_um": self.bare_tolerance_m * 1e6,
+            "plane_slope_dz_dx": self.plane_slope[0], "plane_slope_dz_dy": self.plane_slope[1],
+            "bare_patch_fraction": self.bare_patch_fraction,
+            "patch_diameter_um": self.patch_diameter_m * 1e6,
+        }
+
+
+@dataclass
+class LayerQuality:
+    """Result of analyze_layer; to_dict() is the JSON form (units in the keys)."""
+
+    region_x_m: tuple[float, float]
+    region_y_m: tuple[float, float]
+    layer_z_m: tuple[float, float]
+    spread_x_m: tuple[float, float]
+    grid: tuple[int, int]
+    subregions: list[SubRegion]
+    density_mean_kg_m3: float
+    density_sd_kg_m3: float
+    packing_fraction: float
+    solid_density_kg_m3: float
+    tap_density_kg_m3: float | None
+    surface: SurfaceProfile
+    n_layer_particles: int
+    n_base_particles: int
+    material: str | None = None
+    margin_fraction: float = 0.2
+    warnings: list[str] = field(default_factory=list)
+    height_map_x_m: np.ndarray = field(default=None, repr=False)
+    height_map_y_m: np.ndarray = field(default=None, repr=False)
+    height_map_m: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def densities_kg_m3(self) -> np.ndarray:
+        return np.array([s.density_kg_m3 for s in self.subregions])
+
+    @property
+    def tap_density_ratio(self) -> float | None:
+        if not self.tap_density_kg_m3:
+            return None
+        return self.density_mean_kg_m3 / self.tap_density_kg_m3
+
+    def to_dict(self) -> dict:
+        return {
+            "material": self.material,
+            "density_mean_g_cm3": self.density_mean_kg_m3 / 1000.0,
+            "density_sd_g_cm3": self.density_sd_kg_m3 / 1000.0,
+            "packing_fraction": self.packing_fraction,
+            "solid_density_g_cm3": self.solid_density_kg_m3 / 1000.0,
+            "tap_density_g_cm3": None if self.tap_density_kg_m3 is None else self.tap_density_kg_m3 / 1000.0,
+            "tap_density_ratio": self.tap_density_ratio,
+            "surface": self.surface.to_dict(),
+            "region": {
+                "x_min_m": self.region_x_m[0], "x_max_m": self.region_x_m[1],
+                "y_min_m": self.region_y_m[0], "y_max_m": self.region_y_m[1],
+                "z_min_m": self.layer_z_m[0], "z_max_m": self.layer_z_m[1],
+                "spread_start_x_m": self.spread_x_m[0], "spread_end_x_m": self.spread_x_m[1],
+                "margin_fraction": self.margin_fraction,
+                "grid_nx": self.grid[0], "grid_ny": self.grid[1],
+            },
+            "subregions": [s.to_dict() for s in self.subregions],
+            "particles_layer": self.n_layer_particles,
+            "particles_base": self.n_base_particles,
+            "warnings": list(self.warnings),
+            "definitions": dict(DEFINITIONS),
+        }
+
+
+def _resolve_material(material, state):
+    """(Material or None, warning or None): the argument, else the state's meta 'material'."""
+    from ...materials import Material, load_material
+    if material is None:
+        key = (state.meta or {}).get("material")
+        if not key:
+            return None, None
+        try:
+            return load_material(key), None
+        except InputError as exc:
+            return None, f"state meta material {key!r} not loaded ({exc}); no tap-density ratio"
+    if isinstance(material, Material):
+        return material, None
+    if isinstance(material, str) or hasattr(material, "__fspath__"):
+        return load_material(material), None
+    raise InputError("material", type(material).__name__, "must be a Material, a material key or a TOML path")
+
+
+def species_solid_density(state: ParticleState, material=None) -> np.ndarray:
+    """Solid density (kg/m3) of each species of the state (see module doc for the order)."""
+    names = list(state.species_names)
+    nspec = max(len(names), int(state.species.max()) + 1 if state.n else 1)
+    out = np.full(nspec, np.nan)
+    if material is not None:
+        dem = material.dem or {}
+        for sp in dem.get("species", []) or []:
+            if sp.get("name") in names and sp.get("density_kg_m3"):
+                out[names.index(sp["name"])] = float(sp["density_kg_m3"])
+        out[np.isnan(out)] = material.solid.density_kg_m3
+    for s in np.nonzero(np.isnan(out))[0]:
+        sel = state.species == s
+        free = sel & (state.clump_id < 0)
+        pick = free if free.any() else sel
+        out[s] = state.density_kg_m3[pick].max() if pick.any() else 1.0
+    return out
+
+
+def volume_median_diameter(radii_m) -> float:
+    """D50 by volume of a set of spheres (what laser diffraction reports)."""
+    r = np.sort(np.asarray(radii_m, float))
+    if r.size == 0:
+        return 0.0
+    c = np.cumsum(r**3)
+    return float(2.0 * r[min(int(np.searchsorted(c, 0.5 * c[-1])), r.size - 1)])
+
+
+def bare_patches(bare, step_m: float, diameter_m: float, periodic_y: bool) -> np.ndarray:
+    """The part of a bare mask (nx, ny) made of patches that hold a disc of diameter_m.
+
+    Morphological opening with that disc: gaps between neighbouring particles, which
+    any random packing has, are not a defect; a hole where a median particle would
+    fit is.  y wraps when the bed is periodic; x edges are extended.
+    """
+    from scipy import ndimage
+    rr = int(round(0.5 * diameter_m / step_m))
+    if rr < 1:
+        return np.asarray(bare, bool).copy()
+    yy, xx = np.mgrid[-rr:rr + 1, -rr:rr + 1]
+    disc = xx**2 + yy**2 <= rr * rr
+    pad = np.pad(np.asarray(bare, bool), ((rr, rr), (0, 0)), mode="edge")
+    pad = np.pad(pad, ((0, 0), (rr, rr)), mode="wrap" if periodic_y else "edge")
+    return ndimage.binary_opening(pad, structure=disc)[rr:-rr, rr:-rr]
+
+
+def surface_roughness(x_m, y_m, heights_m):
+    """Sa, Sq, peak-to-valley (m) and the plane slopes of a height map heights[nx, ny].
+
+    A least-squares plane a + b x + c y is removed first, so a tilted but flat
+    layer has zero roughness.
+    """
+    X, Y = np.meshgrid(np.asarray(x_m, float), np.asarray(y_m, float), indexing="ij")
+    H = np.asarray(heights_m, float)
+    A = np.column_stack([np.ones(H.size), X.ravel() - X.mean(), Y.ravel() - Y.mean()])
+    coef, *_ = np.linalg.lstsq(A, H.ravel(), rcond=None)
+    res = H.ravel() - A @ coef
+    return (float(np.mean(np.abs(res))), float(np.sqrt(np.mean(res ** 2))),
+            float(res.max() - res.min()), (float(coef[1]), float(coef[2])))
+
+
+def _check_region(region):
+    try:
+        r = tuple(float(v) for v in region)
+    except (TypeError, ValueError):
+        raise InputError("region", region, "must be (x_min_m, x_max_m, y_min_m, y_max_m) numbers") from None
+    if len(r) != 4 or not all(math.isfinite(v) for v in r) or not (r[1] > r[0] and r[3] > r[2]):
+        raise InputError("region", region, "must be (x_min_m, x_max_m, y_min_m, y_max_m) with max > min")
+    return r
+
+
+def layer_slab(state: ParticleState) -> tuple[float, float]:
+    """(z_lo, z_hi) of the layer: see the module doc."""
+    z_lo = float(state.base_top_m) if bool(np.any(state.fixed)) else float(state.substrate_z_m)
+    return z_lo, float(state.base_top_m) + float(state.layer_thickness_m)
+
+
+def central_region(state: ParticleState, margin_fraction: float = 0.2):
+    """((x0, x1), (y0, y1), (spread_start, spread_end), period_y) of the central stable region."""
+    if not 0.0 <= margin_fraction < 0.5:
+        raise InputError("margin_fraction", margin_fraction, "must lie in [0, 0.5)")
+    z_lo, z_hi = layer_slab(state)
+    layer = ~state.fixed
+    pos, rad = state.position_m, state.radius_m
+    in_slab = layer & (pos[:, 2] + rad > z_lo) & (pos[:, 2] - rad < z_hi)
+    bx0, bx1, by0, by1 = (float(v) for v in state.box_m)
+    meta = state.meta or {}
+
+    def meta_float(key):
+        try:
+            v = float(meta[key])
+            return v if math.isfinite(v) else None
+        except (KeyError, TypeError, ValueError):
+            return None
+
+    xs, xe = meta_float("spread_start_x_m"), meta_float("spread_end_x_m")
+    if xs is None or xe is None:
+        if not in_slab.any():
+            raise InputError("particle state", "layer", f"has no layer powder between z = {z_lo:g} "
+                             f"and {z_hi:g} m (nothing to analyse)")
+        xs = float(pos[in_slab, 0].min()) if xs is None else xs
+        xe = float(pos[in_slab, 0].max()) if xe is None else xe
+        rx = meta_float("roller_x_m")
+        if rx is not None and xs < rx < xe:
+            xe = rx
+    if bx1 > bx0:
+        xs, xe = max(xs, bx0), min(xe, bx1)
+    if not xe > xs:
+        raise InputError("particle state", (xs, xe), "spread extent in x is empty")
+    m = margin_fraction * (xe - xs)
+    period = by1 - by0 if by1 > by0 else 0.0
+    if period > 0.0:
+        y = (by0, by1)
+    else:
+        sel = in_slab if in_slab.any() else layer
+        y = (float(pos[sel, 1].min()), float(pos[sel, 1].max()))
+        if not y[1] > y[0]:
+            raise InputError("particle state", "box_m", "has no y width and the powder has no y extent")
+    return (xs + m, xe - m), y, (xs, xe), period
+
+
+def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 3),
+                  height_map_step_m=None, margin_fraction: float = 0.2,
+                  bare_tolerance_m=None, patch_diameter_m=None) -> LayerQuality:
+    """Density, uniformity and surface profile of a spread layer (METHOD 2.3).
+
+    material: a Material, a key/path, or None (then meta 'material' if present).
+    region: (x_min_m, x_max_m, y_min_m, y_max_m) of the analysed region; default the
+    central stable region (module doc).  grid: (nx, ny) sub-regions.
+    """
+    if not isinstance(state, ParticleState):
+        raise InputError("state", type(state).__name__, "must be a pbfwindow.particles.ParticleState")
+    try:
+        nx, ny = (int(g) for g in grid)
+    except (TypeError, ValueError):
+        raise InputError("grid", grid, "must be two integers (nx, ny) >= 1") from None
+    if nx < 1 or ny < 1 or nx * ny > 10000:
+        raise InputError("grid", grid, "must be two integers >= 1 (at most 10000 cells)")
+    if not state.layer_thickness_m > 0:
+        raise InputError("state.layer_thickness_m", state.layer_thickness_m, "must be > 0")
+    if state.n and (state.species.min() < 0 or not np.all(np.isfinite(state.density_kg_m3))
+                    or state.density_kg_m3.min() < 0):
+        raise InputError("particle state", "species/density_kg_m3",
+                         "species indices must be >= 0 and densities finite and >= 0")
+    mat, mat_warning = _resolve_material(material, state)
+    z_lo, z_hi = layer_slab(state)
+    if not z_hi > z_lo:
+        raise InputError("layer slab", (z_lo, z_hi), "top (base_top + thickness) must lie above the lower boundary")
+    (x0, x1), (y0, y1), spread, period = central_region(state, margin_fraction)
+    if region is not None:
+        x0, x1, y0, y1 = _check_region(region)
+        bx0, bx1, by0, by1 = (float(v) for v in state.box_m)
+        if period > 0 and ((y1 - y0) > period * (1 + 1e-12) or y0 < by0 - period or y1 > by1 + period):
+            raise InputError("region", region, f"y range must be at most the periodic width {period:g} m "
+                             f"and lie within [{by0 - period:g}, {by1 + period:g}] m")
+        if bx1 > bx0 and (x0 < bx0 - 1e-12 * (bx1 - bx0) or x1 > bx1 + 1e-12 * (bx1 - bx0)):
+            raise InputError("region", region, f"x range must lie inside the box [{bx0:g}, {bx1:g}] m")
+    layer = ~np.asarray(state.fixed, bool)
+    pos = state.position_m.copy()
+    if period > 0:
+        by0 = float(state.box_m[2])
+        pos[:, 1] = by0 + np.mod(pos[:, 1] - by0, period)
+    xe = np.linspace(x0, x1, nx + 1)
+    ye = np.linspace(y0, y1, ny + 1)
+    solid = species_solid_density(state, mat)
+    masses = region_masses(pos, state.radius_m, state.density_kg_m3, state.species, layer,
+                           xe, ye, z_lo, z_hi, period, n_species=len(solid))
+    vol = (x1 - x0) / nx * (y1 - y0) / ny * (z_hi - z_lo)
+    mass = masses.sum(axis=2)                       # (nx, ny)
+    dens = mass / vol
+    frac = (masses / solid[None, None, :]).sum(axis=2) / vol
+    subs = []
+    for iy in range(ny):
+        for ix in range(nx):
+            subs.append(SubRegion(f"Omega{1 + ix + nx * iy}", (float(xe[ix]), float(xe[ix + 1])),
+                                  (float(ye[iy]), float(ye[iy + 1])), (z_lo, z_hi),
+                                  float(mass[ix, iy]), float(dens[ix, iy]), float(frac[ix, iy])))
+    d = np.array([s.density_kg_m3 for s in subs])
+    d_mean = float(d.mean())
+    d_sd = float(d.std(ddof=1)) if len(d) > 1 else 0.0
+    pf = float(np.mean([s.packing_fraction for s in subs]))
+    solid_eff = d_mean / pf if pf > 0 else float(np.nan)
+
+    # surface profile over the analysed region
+    r_layer = state.radius_m[layer]
+    r_med = float(np.median(r_layer)) if r_layer.size else float(np.median(state.radius_m))
+    step = 0.25 * r_med if height_map_step_m is None else float(height_map_step_m)
+    if not (step > 0 and math.isfinite(step)):
+        raise InputError("height_map_step_m", height_map_step_m, "must be a finite number > 0")
+    ncell = math.ceil((x1 - x0) / step) * math.ceil((y1 - y0) / step)
+    if ncell > 5e7:
+        raise InputError("height_map_step_m", step, f"gives {ncell:.3g} grid cells; at most 5e7")
+    tol = 0.1 * r_med if bare_tolerance_m is None else float(bare_tolerance_m)
+    if not (tol >= 0 and math.isfinite(tol)):
+        raise InputError("bare_tolerance_m", bare_tolerance_m, "must be a finite number >= 0")
+    hx, hy, hm = height_map(pos[layer], r_layer, (x0, x1), (y0, y1), step, z_lo, period)
+    hm = np.maximum(hm, z_lo)
+    sa, sq, pv, slope = surface_roughness(hx, hy, hm)
+    bare = hm <= z_lo + tol
+    d_patch = volume_median_diameter(r_layer) if patch_diameter_m is None else float(patch_diameter_m)
+    if not (d_patch >= 0 and math.isfinite(d_patch)):
+        raise InputError("patch_diameter_m", patch_diameter_m, "must be a finite number >= 0")
+    cell = float(hx[1] - hx[0]) if len(hx) > 1 else step
+    full_width = period > 0 and (y1 - y0) >= period * (1 - 1e-9)
+    patches = bare_patches(bare, cell, d_patch, full_width) if bare.any() else bare
+    surface = SurfaceProfile(sa, sq, pv, float(np.mean(bare)), float(hm.mean() - z_lo),
+                             cell, tol, slope, float(np.mean(patches)), d_patch)
+    tap = float(mat.powder.tap_density_kg_m3) if mat is not None else None
+    warn = [mat_warning] if mat_warning else []
+    if pf > 0.7405:
+        warn.append(f"packing fraction {pf:.3f} exceeds the densest sphere packing (0.7405): "
+                    "overlapping spheres or effective densities that double count clumps")
+    if surface.mean_height_above_base_m > 1.5 * (z_hi - z_lo):
+        warn.append("the surface lies far above the roller gap: the region may include the pile; "
+                    "check the region bounds or pass region=")
+    return LayerQuality(
+        region_x_m=(x0, x1), region_y_m=(y0, y1), layer_z_m=(z_lo, z_hi), spread_x_m=spread,
+        grid=(nx, ny), subregions=subs, density_mean_kg_m3=d_mean, density_sd_kg_m3=d_sd,
+        packing_fraction=pf, solid_density_kg_m3=solid_eff, tap_density_kg_m3=tap, surface=surface,
+        n_layer_particles=int(layer.sum()), n_base_particles=int((~layer).sum()),
+        material=None if mat is None else mat.key, margin_fraction=margin_fraction,
+        height_map_x_m=hx, height_map_y_m=hy, height_map_m=hm, warnings=warn,
+    )

@@ -1,0 +1,455 @@
+"""The spreading window and the optimal layer thickness (METHOD 2.4).
+
+Input: rows of a spreading table (one row per DEM run: material, speed_m_s,
+layer_thickness_mm, seed and the layer metrics).  Rows of the same
+(material, speed, thickness) are aggregated over seeds: mean, sample SD and the
+95 % confidence half-width of the mean, t_{0.975, n-1} SD / sqrt(n) (Student t).
+
+A point (u, t) is acceptable when its seed means pass every criterion of
+`WindowCriteria` (explicit, configurable, stored with the result):
+
+* density: density_mean >= (1 - density_tolerance_fraction) x reference, where the
+  reference is the density plateau: the best (highest) mean density among the
+  thicknesses tested at the same speed (the thickness study levels off there).
+  A speed tested at one thickness only (speed study) is compared with the best
+  point of the whole table.  `density_reference="tap_density"` compares with the
+  material's tap density instead, "best_overall" with the best point overall;
+* uniformity: density_sd <= best_sd x (1 + sd_tolerance_fraction) + sd_tolerance_abs,
+  best_sd the smallest mean SD among the same reference points;
+* surface: surface_sq_um <= sq_max_fraction_of_thickness x t (default t / 4: then
+  95 % of the surface lies within +-t/2 of the mean plane, so the local layer
+  thickness stays inside the band [t/2, 3t/2] that the melt-depth criteria of the
+  laser window, t <= d <= 2t, can absorb); optionally also <= a fraction of D50;
+* bare area: bare_patch_fraction <= max_bare_patch_fraction (default 1 %: no hole
+  where a median particle would fit; the see-through gaps between neighbours that
+  every random packing has are not a defect); optionally bare_fraction (every
+  see-through cell) <= max_bare_fraction.
+
+The optimal thickness is the smallest acceptable thickness at the chosen speed:
+the given speed_m_s, else the speed with the most thicknesses tested among those
+with an acceptable point (ties: the fastest, the most productive).  When no
+point passes, optimal_thickness_mm is None and `reason` says why.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Iterable, Literal, Mapping, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from ..errors import InputError
+
+KEY_COLUMNS = ("material", "speed_m_s", "layer_thickness_mm", "seed")
+METRIC_COLUMNS = ("density_mean_g_cm3", "density_sd_g_cm3", "packing_fraction",
+                  "surface_sq_um", "bare_fraction")
+_TOL = 1e-9
+
+
+class WindowCriteria(BaseModel):
+    """Acceptance criteria of a spread layer (defaults from the physics; see module doc)."""
+
+    model_config = ConfigDict(extra="forbid")
+    density_reference: Literal["plateau", "best_overall", "tap_density"] = Field(
+        "plateau", description="what the density is compared with")
+    density_tolerance_fraction: float = Field(
+        0.05, ge=0.0, lt=1.0, description="allowed shortfall of the mean density below the reference")
+    sd_tolerance_fraction: float = Field(
+        0.5, ge=0.0, description="allowed relative excess of the density SD over the best SD")
+    sd_tolerance_abs_g_cm3: float = Field(
+        0.005, ge=0.0, description="allowed absolute excess of the density SD over the best SD (g/cm3)")
+    sq_max_fraction_of_thickness: Optional[float] = Field(
+        0.25, gt=0.0, description="largest surface Sq as a fraction of the layer thickness (None: off)")
+    sq_max_fraction_of_d50: Optional[float] = Field(
+        None, gt=0.0, description="largest surface Sq as a fraction of D50 (None: off)")
+    max_bare_patch_fraction: Optional[float] = Field(
+        0.01, ge=0.0, le=1.0, description="largest area fraction of bare patches that hold a D50 disc "
+                                          "(None: off)")
+    max_bare_fraction: Optional[float] = Field(
+        None, ge=0.0, le=1.0, description="largest see-through (uncovered) area fraction (None: off)")
+    d50_um: Optional[float] = Field(None, gt=0.0, description="D50 of the powder (from the material if unset)")
+    tap_density_g_cm3: Optional[float] = Field(
+        None, gt=0.0, description="tap density (from the material if unset; needed for tap_density)")
+
+
+def make_criteria(criteria=None, **overrides) -> WindowCriteria:
+    """A WindowCriteria from None / a dict / a model, with overrides; bad values -> InputError."""
+    if isinstance(criteria, WindowCriteria):
+        data = criteria.model_dump()
+    elif criteria is None:
+        data = {}
+    elif isinstance(criteria, Mapping):
+        data = dict(criteria)
+    else:
+        raise InputError("criteria", type(criteria).__name__, "must be a WindowCriteria or a dict")
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    try:
+        return WindowCriteria.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        raise InputError(f"criteria.{loc}", err.get("input"), err["msg"]) from None
+
+
+def read_spreading_table(path) -> list[dict]:
+    """Rows of a spreading.csv, checked (see check_rows)."""
+    from ..io import read_csv
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("spreading table", str(path), "file not found")
+    # material is text: read with the numeric columns only, then check
+    rows = read_csv(p, [c for c in KEY_COLUMNS[1:]] + list(METRIC_COLUMNS), what="spreading table")
+    return check_rows(rows)
+
+
+def check_rows(rows: Iterable[Mapping]) -> list[dict]:
+    """Validate the rows of a spreading table; returns plain dicts with float metrics."""
+    out = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, Mapping):
+            raise InputError(f"spreading row {i}", type(row).__name__, "must be a mapping of column -> value")
+        missing = [c for c in KEY_COLUMNS + METRIC_COLUMNS if c not in row]
+        if missing:
+            raise InputError(f"spreading row {i}", sorted(row), f"lacks column(s) {missing}")
+        r = dict(row)
+        r["material"] = str(r["material"])
+        for c in ("speed_m_s", "layer_thickness_mm") + METRIC_COLUMNS:
+            try:
+                v = float(r[c])
+            except (TypeError, ValueError):
+                raise InputError(f"spreading row {i} column {c}", r[c], "must be a number") from None
+            if not math.isfinite(v):
+                raise InputError(f"spreading row {i} column {c}", r[c], "must be finite")
+            r[c] = v
+        for c in ("speed_m_s", "layer_thickness_mm"):
+            if not r[c] > 0:
+                raise InputError(f"spreading row {i} column {c}", r[c], "must be > 0")
+        if r["density_mean_g_cm3"] < 0 or r["density_sd_g_cm3"] < 0 or r["surface_sq_um"] < 0:
+            raise InputError(f"spreading row {i}", r, "densities, SD and Sq must be >= 0")
+        if not 0.0 <= r["bare_fraction"] <= 1.0:
+            raise InputError(f"spreading row {i} column bare_fraction", r["bare_fraction"], "must lie in [0, 1]")
+        if not 0.0 <= r["packing_fraction"] < 1.0:
+            raise InputError(f"spreading row {i} column packing_fraction", r["packing_fraction"],
+                             "must lie in [0, 1)")
+        out.append(r)
+    if not out:
+        raise InputError("spreading table", "[]", "has no rows")
+    return out
+
+
+def student_t_975(dof: int) -> float:
+    """Two-sided 95 % Student t quantile t_{0.975, dof}."""
+    from scipy.stats import t
+    return float(t.ppf(0.975, dof))
+
+
+def aggregate_seeds(rows: Iterable[Mapping], metrics: Iterable[str] | None = None) -> list[dict]:
+    """Mean, SD (ddof=1), 95 % CI half-width and n of each metric per (material, speed, thickness).
+
+    metrics: default every numeric column but the keys.  Keys of the result:
+    material, speed_m_s, layer_thickness_mm, n_seeds, <m>_mean, <m>_sd, <m>_ci95
+    (SD and CI are None with a single seed).  Sorted by material, speed, thickness.
+    """
+    rows = check_rows(rows)
+    if metrics is None:
+        metrics = [k for k, v in rows[0].items() if k not in KEY_COLUMNS and isinstance(v, (int, float))]
+    metrics = list(metrics)
+    groups = defaultdict(list)
+    for r in rows:
+        groups[(r["material"], round(r["speed_m_s"], 9), round(r["layer_thickness_mm"], 9))].append(r)
+    out = []
+    for (mat, u, t), rs in sorted(groups.items()):
+        seeds = [r.get("seed") for r in rs]
+        if len(set(map(str, seeds))) != len(seeds):
+            raise InputError("spreading table", f"{mat}, u={u}, t={t}", f"repeats a seed: {seeds}")
+        agg = {"material": mat, "speed_m_s": u, "layer_thickness_mm": t, "n_seeds": len(rs)}
+        for m in metrics:
+            vals = np.array([float(r[m]) for r in rs if isinstance(r.get(m), (int, float))])
+            if len(vals) == 0:
+                continue
+            mean = float(vals.mean())
+            sd = float(vals.std(ddof=1)) if len(vals) > 1 else None
+            agg[m + "_mean"] = mean
+            agg[m + "_sd"] = sd
+            agg[m + "_ci95"] = None if sd is None else student_t_975(len(vals) - 1) * sd / math.sqrt(len(vals))
+        out.append(agg)
+    return out
+
+
+def _material_defaults(material, material_model):
+    """(d50_um, tap_density_g_cm3) from a Material model or a material key, if known."""
+    m = material_model
+    if m is None:
+        try:
+            from ..materials import load_material
+            m = load_material(material)
+        except InputError:
+            m = None
+    if m is None:
+        return None, None
+    return m.powder.d50_um, m.powder.tap_density_kg_m3 / 1000.0
+
+
+def _sq_max_um(crit: WindowCriteria, thickness_mm: float) -> float | None:
+    """The Sq limit at a thickness: the smaller of the thickness and D50 bounds that are set."""
+    lims = []
+    if crit.sq_max_fraction_of_thickness is not None:
+        lims.append(crit.sq_max_fraction_of_thickness * thickness_mm * 1e3)
+    if crit.sq_max_fraction_of_d50 is not None:
+        lims.append(crit.sq_max_fraction_of_d50 * crit.d50_um)
+    return min(lims) if lims else None
+
+
+def describe_criteria(crit: WindowCriteria) -> str:
+    """One line of the criteria in force, for reports and plots."""
+    parts = [f"density >= {1 - crit.density_tolerance_fraction:g} x {crit.density_reference}",
+             f"SD <= {1 + crit.sd_tolerance_fraction:g} x best + {crit.sd_tolerance_abs_g_cm3:g} g/cm3"]
+    if crit.sq_max_fraction_of_thickness is not None:
+        parts.append(f"Sq <= {crit.sq_max_fraction_of_thickness:g} t")
+    if crit.sq_max_fraction_of_d50 is not None:
+        parts.append(f"Sq <= {crit.sq_max_fraction_of_d50:g} D50 = {crit.sq_max_fraction_of_d50 * crit.d50_um:.3g} um")
+    if crit.max_bare_patch_fraction is not None:
+        parts.append(f"bare patches (>= D50) <= {crit.max_bare_patch_fraction:g}")
+    if crit.max_bare_fraction is not None:
+        parts.append(f"see-through area <= {crit.max_bare_fraction:g}")
+    return ", ".join(parts)
+
+
+def _fmt(v, nd=4):
+    return "None" if v is None else f"{v:.{nd}g}"
+
+
+def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | None = None,
+                     speed_m_s: float | None = None, material_model=None) -> dict:
+    """The spreading window of one material (keys documented in the module doc).
+
+    rows: spreading-table rows (several seeds per point); criteria: WindowCriteria,
+    dict or None (defaults); material: which material's rows (required when the
+    table holds several); speed_m_s: the speed the optimal thickness is chosen at.
+    """
+    rows = check_rows(rows)
+    mats = sorted({r["material"] for r in rows})
+    if material is None:
+        if len(mats) > 1:
+            raise InputError("material", None, f"must be given: the table holds {mats}")
+        material = mats[0]
+    material = str(material)
+    if material not in mats:
+        raise InputError("material", material, f"must be one of the table's materials {mats}")
+    d50, tap = _material_defaults(material, material_model)
+    crit = make_criteria(criteria)
+    crit = crit.model_copy(update={"d50_um": crit.d50_um or d50, "tap_density_g_cm3": crit.tap_density_g_cm3 or tap})
+    if crit.d50_um is None and crit.sq_max_fraction_of_d50 is not None:
+        raise InputError("criteria.d50_um", None, "must be given (or a known material) for the Sq criterion")
+    if crit.density_reference == "tap_density" and crit.tap_density_g_cm3 is None:
+        raise InputError("criteria.tap_density_g_cm3", None,
+                         "must be given (or a known material) for density_reference = 'tap_density'")
+    pts = aggregate_seeds([r for r in rows if r["material"] == material])
+    speeds = sorted({p["speed_m_s"] for p in pts})
+    per_speed = {u: [p for p in pts if abs(p["speed_m_s"] - u) <= _TOL] for u in speeds}
+    best_all_rho = max(p["density_mean_g_cm3_mean"] for p in pts)
+    best_all_sd = min(p["density_sd_g_cm3_mean"] for p in pts)
+    for p in pts:
+        group = per_speed[p["speed_m_s"]]
+        if crit.density_reference == "best_overall" or len(group) < 2:
+            ref_rho, ref_sd = best_all_rho, best_all_sd
+        else:
+            ref_rho = max(q["density_mean_g_cm3_mean"] for q in group)
+            ref_sd = min(q["density_sd_g_cm3_mean"] for q in group)
+        if crit.density_reference == "tap_density":
+            ref_rho = crit.tap_density_g_cm3
+        rho_min = (1.0 - crit.density_tolerance_fraction) * ref_rho
+        sd_max = ref_sd * (1.0 + crit.sd_tolerance_fraction) + crit.sd_tolerance_abs_g_cm3
+        sq_max = _sq_max_um(crit, p["layer_thickness_mm"])
+        bare_ok = True
+        if crit.max_bare_fraction is not None:
+            bare_ok = p["bare_fraction_mean"] <= crit.max_bare_fraction + _TOL
+        if crit.max_bare_patch_fraction is not None and "bare_patch_fraction_mean" in p:
+            bare_ok = bare_ok and p["bare_patch_fraction_mean"] <= crit.max_bare_patch_fraction + _TOL
+        checks = {
+            "density": p["density_mean_g_cm3_mean"] >= rho_min - _TOL,
+            "uniformity": p["density_sd_g_cm3_mean"] <= sd_max + _TOL,
+            "surface": sq_max is None or p["surface_sq_um_mean"] <= sq_max + _TOL,
+            "bare": bare_ok,
+        }
+        p.update({"density_min_g_cm3": rho_min, "density_sd_max_g_cm3": sd_max, "surface_sq_max_um": sq_max,
+                  "bare_fraction_max": crit.max_bare_fraction,
+                  "bare_patch_fraction_max": crit.max_bare_patch_fraction, "checks": checks,
+                  "acceptable": all(checks.values())})
+    acceptable = [[p["speed_m_s"], p["layer_thickness_mm"]] for p in pts if p["acceptable"]]
+
+    reason = None
+    if speed_m_s is not None:
+        try:
+            u_req = float(speed_m_s)
+        except (TypeError, ValueError):
+            raise InputError("speed_m_s", speed_m_s, "must be a number (m/s)") from None
+        match = [u for u in speeds if abs(u - u_req) <= 1e-6 * max(1.0, u_req)]
+        if not match:
+            raise InputError("speed_m_s", speed_m_s, f"must be one of the tested speeds {speeds}")
+        u_opt = match[0]
+    else:
+        ok_speeds = [u for u in speeds if any(p["acceptable"] for p in per_speed[u])] or speeds
+        u_opt = max(ok_speeds, key=lambda u: (len(per_speed[u]), u))
+    ok = sorted((p for p in per_speed[u_opt] if p["acceptable"]), key=lambda p: p["layer_thickness_mm"])
+    if ok:
+        best = ok[0]
+        t_opt = best["layer_thickness_mm"]
+        pf, rho = best["packing_fraction_mean"], best["density_mean_g_cm3_mean"]
+    else:
+        t_opt = pf = rho = None
+        fails = []
+        for p in per_speed[u_opt]:
+            bad = [k for k, v in p["checks"].items() if not v]
+            fails.append(f"t={p['layer_thickness_mm']:g} mm fails {'+'.join(bad)}")
+        where = "anywhere in the table" if not acceptable else f"at u = {u_opt:g} m/s"
+        reason = (f"no tested point passes the criteria {where}: " + "; ".join(fails)
+                  + f" ({describe_criteria(crit)})")
+    return {
+        "material": material,
+        "criteria": crit.model_dump(),
+        "acceptable": acceptable,
+        "optimal_thickness_mm": t_opt,
+        "speed_m_s": u_opt,
+        "packing_fraction": pf,
+        "density_mean_g_cm3": rho,
+        "reason": reason,
+        "points": pts,
+    }
+
+
+# ---------------------------------------------------------------------------- plots
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig, path):
+    from ..io import atomic_path
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
+    _plt().close(fig)
+    return str(path)
+
+
+def plot_density_trends(points: list[dict], x: str, path) -> str:
+    """Density mean (top) and SD (bottom) against speed or thickness, one column per material.
+
+    points: aggregate_seeds() output; x: 'speed_m_s' or 'layer_thickness_mm'.
+    One line per value of the other variable; error bars are the 95 % CI.
+    """
+    if x not in ("speed_m_s", "layer_thickness_mm"):
+        raise InputError("x", x, "must be 'speed_m_s' or 'layer_thickness_mm'")
+    other = "layer_thickness_mm" if x == "speed_m_s" else "speed_m_s"
+    plt = _plt()
+    mats = sorted({p["material"] for p in points})
+    fig, axes = plt.subplots(2, len(mats), figsize=(4.2 * len(mats), 6.5), squeeze=False,
+                             sharey="row", sharex=True)
+    for j, mat in enumerate(mats):
+        mp = [p for p in points if p["material"] == mat]
+        for ov in sorted({p[other] for p in mp}):
+            line = sorted((p for p in mp if p[other] == ov), key=lambda p: p[x])
+            if len(line) < 2 and len({p[other] for p in mp}) > 1:
+                continue                       # a lone point of another sweep: not a trend
+            xs = [p[x] for p in line]
+            lab = f"t = {ov:g} mm" if other == "layer_thickness_mm" else f"u = {ov:g} m/s"
+            for i, m in enumerate(("density_mean_g_cm3", "density_sd_g_cm3")):
+                ys = [p[m + "_mean"] for p in line]
+                es = [p.get(m + "_ci95") or 0.0 for p in line]
+                axes[i, j].errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=lab)
+        axes[0, j].set_title(mat)
+        axes[1, j].set_xlabel("roller speed (m/s)" if x == "speed_m_s" else "layer thickness (mm)")
+        axes[0, j].legend(fontsize=7)
+    axes[0, 0].set_ylabel("layer density, mean of Ω1–Ω9 (g/cm³)")
+    axes[1, 0].set_ylabel("density SD over Ω1–Ω9 (g/cm³)")
+    fig.suptitle("Layer density against " + ("speed" if x == "speed_m_s" else "thickness")
+                 + " (error bars: 95 % CI over seeds)")
+    return _save(fig, path)
+
+
+def _edges(vals, default_half):
+    v = np.array(sorted(vals), float)
+    if len(v) == 1:
+        return {v[0]: (v[0] - default_half, v[0] + default_half)}
+    mid = 0.5 * (v[1:] + v[:-1])
+    lo = np.concatenate(([v[0] - (mid[0] - v[0])], mid))
+    hi = np.concatenate((mid, [v[-1] + (v[-1] - mid[-1])]))
+    return {a: (b, c) for a, b, c in zip(v, lo, hi)}
+
+
+def plot_window(window: dict, path) -> str:
+    """The spreading window in the (speed, thickness) plane: acceptable cells shaded, criteria printed."""
+    plt = _plt()
+    from matplotlib.patches import Rectangle
+    pts = window["points"]
+    ex = _edges({p["speed_m_s"] for p in pts}, 0.05)
+    ey = _edges({p["layer_thickness_mm"] for p in pts}, 0.005)
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    for p in pts:
+        x0, x1 = ex[p["speed_m_s"]]
+        y0, y1 = ey[p["layer_thickness_mm"]]
+        if p["acceptable"]:
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="tab:green", alpha=0.3, lw=0))
+    ok = [p for p in pts if p["acceptable"]]
+    bad = [p for p in pts if not p["acceptable"]]
+    if ok:
+        ax.plot([p["speed_m_s"] for p in ok], [p["layer_thickness_mm"] for p in ok], "o",
+                color="tab:green", label="acceptable")
+    if bad:
+        ax.plot([p["speed_m_s"] for p in bad], [p["layer_thickness_mm"] for p in bad], "x",
+                color="tab:red", label="rejected")
+        for p in bad:
+            ax.annotate(",".join(k[0] for k, v in p["checks"].items() if not v),
+                        (p["speed_m_s"], p["layer_thickness_mm"]), textcoords="offset points",
+                        xytext=(4, 4), fontsize=7, color="tab:red")
+    if window.get("optimal_thickness_mm") is not None:
+        ax.plot([window["speed_m_s"]], [window["optimal_thickness_mm"]], "*", ms=16, color="gold",
+                mec="k", label=f"optimal t = {window['optimal_thickness_mm']:g} mm")
+    c = window["criteria"]
+    text = describe_criteria(WindowCriteria.model_validate(c)).replace(", ", "\n") + "\n" + (
+            "rejected by: d density, u uniformity, s surface, b bare")
+    if window.get("reason"):
+        text += "\nno acceptable point at the chosen speed"
+    ax.text(0.02, 0.98, text, transform=ax.transAxes, va="top", fontsize=8,
+            bbox=dict(boxstyle="round", fc="white", alpha=0.85))
+    allx = [v for pair in ex.values() for v in pair]
+    ally = [v for pair in ey.values() for v in pair]
+    ax.set_xlim(min(allx), max(allx))
+    ax.set_ylim(min(ally), max(ally) + 0.35 * (max(ally) - min(ally)))
+    ax.set_xlabel("roller speed u (m/s)")
+    ax.set_ylabel("layer thickness t (mm)")
+    ax.set_title(f"Spreading window: {window['material']}")
+    ax.legend(loc="lower right", fontsize=8)
+    return _save(fig, path)
+
+
+def write_window_report(rows: Iterable[Mapping], out_dir, criteria=None, *, speed_m_s=None,
+                        material_models: Mapping | None = None) -> dict:
+    """Window of every material of the table, its plots and spreading_window.json.
+
+    spreading_window.json is the window dict for a one-material table, else
+    {"windows": {material: window}}.  Returns {name: path}.
+    """
+    from ..io import inside, out_dir as _out_dir, write_json
+    rows = check_rows(rows)
+    root = _out_dir(out_dir)
+    mats = sorted({r["material"] for r in rows})
+    models = dict(material_models or {})
+    windows = {m: spreading_window(rows, criteria, material=m, speed_m_s=speed_m_s,
+                                   material_model=models.get(m)) for m in mats}
+    pts = aggregate_seeds(rows)
+    files = {"density_vs_speed": plot_density_trends(pts, "speed_m_s", inside(root, "spreading_density_vs_speed.png")),
+             "density_vs_thickness": plot_density_trends(pts, "layer_thickness_mm",
+                                                         inside(root, "spreading_density_vs_thickness.png"))}
+    for m, w in windows.items():
+        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in m)
+        files[f"window_{m}"] = plot_window(w, inside(root, f"spreading_window_{safe}.png"))
+    data = next(iter(windows.values())) if len(windows) == 1 else {"windows": windows}
+    files["json"] = str(write_json(inside(root, "spreading_window.json"), data))
+    return files

@@ -1,0 +1,164 @@
+"""report.html: one self-contained page (figures inlined as base64 PNG) of a study."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+from ..io import write_text
+
+
+def _img(path, caption):
+    p = Path(path)
+    if not p.is_file():
+        return ""
+    data = base64.b64encode(p.read_bytes()).decode()
+    return (f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(caption)}">'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def _table(rows, cols, fmt=None):
+    fmt = fmt or {}
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
+    body = []
+    for r in rows:
+        cells = []
+        for c in cols:
+            v = r.get(c)
+            if isinstance(v, float):
+                v = format(v, fmt.get(c, ".4g"))
+            cells.append(f"<td>{html.escape(str(v))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
+table{border-collapse:collapse;margin:1em 0;font-size:90%}td,th{border:1px solid #bbb;padding:3px 8px}
+th{background:#eee}figure{display:inline-block;margin:0.5em;max-width:48%}img{max-width:100%}
+.note{background:#fff4d6;padding:0.5em 1em;border-left:4px solid #e0a800}pre{background:#f6f6f6;padding:1em;
+overflow:auto;font-size:85%}"""
+
+
+def write_report(study: dict, path) -> Path:
+    sp = study["spreading"]
+    w1 = sp["window"]
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>pbfwindow study: {html.escape(study['material'])}"
+             f"</title><style>{CSS}</style></head><body>",
+             f"<h1>Process window study: {html.escape(study['material'])}</h1>",
+             f"<p>{html.escape(study['software'])}; wall time {study['wall_s']:.0f} s.</p>"]
+    for n in study["notes"]:
+        parts.append(f"<p class='note'>{html.escape(n)}</p>")
+    parts.append("<h2>Result</h2>")
+    summary = [{"quantity": "optimal layer thickness (mm)", "value": study["layer_thickness_mm"]},
+               {"quantity": "spreading speed it was chosen at (m/s)", "value": w1.get("speed_m_s")},
+               {"quantity": "layer packing fraction", "value": study["packing_fraction"]}]
+    for name, s2 in study["sintering"].items():
+        if "window" not in s2:
+            summary.append({"quantity": f"sintering ({name} porosity)", "value": s2.get("error")})
+            continue
+        w = s2["window"]
+        c, i = w["contour"], w["interior"]
+        i_text = f"{i['energy_density_J_mm2']:.5f}, {i['max_hatch_mm']:.3f}" if i.get("feasible", True) \
+            else f"none: {i['reason']}"
+        summary += [
+            {"quantity": f"[{name} porosity {s2['porosity']:.3f}] window E_P (J/mm²)",
+             "value": f"{w['window']['energy_density_min_J_mm2']:.5f} – {w['window']['energy_density_max_J_mm2']:.5f}"},
+            {"quantity": f"[{name}] contour E_P (J/mm²), beam offset (mm)",
+             "value": f"{c['energy_density_J_mm2']:.5f}, {c['beam_offset_mm']:.3f}"},
+            {"quantity": f"[{name}] interior E_P (J/mm²), max hatch (mm)", "value": i_text},
+            {"quantity": f"[{name}] contour P (W) at v (mm/s)", "value": f"{c.get('power_W')}, {c.get('speed_mm_s')}"},
+            {"quantity": f"[{name}] interior P (W) at v (mm/s)", "value": f"{i.get('power_W')}, {i.get('speed_mm_s')}"},
+        ]
+    parts.append(_table(summary, ["quantity", "value"]))
+    parts.append("<h2>Stage 1: spreading</h2>")
+    if w1.get("reason"):
+        parts.append(f"<p class='note'>{html.escape(str(w1['reason']))}</p>")
+    parts.append("<h3>Acceptance criteria</h3>" + _table(
+        [{"criterion": k, "value": v} for k, v in (w1.get("criteria") or {}).items()], ["criterion", "value"]))
+    cols = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3", "density_sd_g_cm3",
+            "packing_fraction", "surface_sq_um", "bare_fraction", "bare_patch_fraction", "particles", "wall_s"]
+    parts.append("<h3>Runs</h3>" + _table(sp["rows"], cols))
+    if sp.get("failed"):
+        parts.append("<h3>Failed runs</h3><pre>" + html.escape(json.dumps(sp["failed"], indent=1)) + "</pre>")
+    for key, cap in (("density_vs_speed", "layer density against roller speed"),
+                     ("density_vs_thickness", "layer density against layer thickness")):
+        if key in sp["files"]:
+            parts.append(_img(sp["files"][key], cap))
+    for key, f in sp["files"].items():
+        if key.startswith("window_"):
+            parts.append(_img(f, "spreading window"))
+    parts.append("<h2>Stage 2: sintering</h2>")
+    for name, s2 in study["sintering"].items():
+        parts.append(f"<h3>{html.escape(name)} porosity = {s2['porosity']:.3f}</h3>")
+        if "window" not in s2:
+            parts.append(f"<p class='note'>{html.escape(s2.get('error', ''))}</p>")
+            continue
+        parts.append(_table(s2["rows"], ["power_W", "speed_mm_s", "energy_density_J_mm2", "width_mm", "depth_mm",
+                                         "peak_temperature_C", "haz_mm"]))
+        fits = [{"figure": k, **{kk: v.get(kk) for kk in ("form", "a", "b", "r2")}}
+                for k, v in s2["window"]["fits"].items()]
+        parts.append(_table(fits, ["figure", "form", "a", "b", "r2"]))
+        parts.append(_img(s2["files"].get("window_png", ""), "laser window (scan speed, power)"))
+        parts.append(_img(s2["files"].get("fits_png", ""), "melt pool against energy density"))
+    if study.get("heterogeneous"):
+        parts.append(_heterogeneous_section(study))
+    parts.append("<h2>Every input</h2><pre>" + html.escape(json.dumps(study["case"], indent=2)) + "</pre>")
+    parts.append("</body></html>")
+    return write_text(path, "\n".join(parts))
+
+
+def _window_cells(w: dict | None) -> dict:
+    if not w:
+        return {"window E_P (J/mm²)": "none", "contour E_P (J/mm²)": "", "interior E_P (J/mm²)": "",
+                "max hatch (mm)": "", "window by risk E_P (J/mm²)": ""}
+    c, i, ww = w["contour"], w["interior"], w["window"]
+    risk = w.get("risk")
+    rtext = "" if risk is None else ("none" if risk["empty"] else
+                                     f"{risk['energy_density_min_J_mm2']:.5f} – {risk['energy_density_max_J_mm2']:.5f}")
+    return {"window E_P (J/mm²)": f"{ww['energy_density_min_J_mm2']:.5f} – {ww['energy_density_max_J_mm2']:.5f}",
+            "window by risk E_P (J/mm²)": rtext,
+            "contour E_P (J/mm²)": f"{c['energy_density_J_mm2']:.5f}",
+            "interior E_P (J/mm²)": f"{i['energy_density_J_mm2']:.5f}" if i.get("feasible", True)
+            else f"none (T_max {i['peak_temperature_C']:.0f} C at d = 1.5 t)",
+            "max hatch (mm)": f"{i['max_hatch_mm']:.3f}" if i.get("feasible", True) else ""}
+
+
+def _heterogeneous_section(study: dict) -> str:
+    """Homogeneous and mapped-layer windows side by side, and the along-track spread of the pools."""
+    parts = ["<h2>Stage 2 on the spread layers themselves (mapped beds)</h2>",
+             "<p>Each layer's particle state is mapped onto the thermal mesh (local solid fraction, "
+             "conductivity, heat capacity and attenuation); the reference porosity is the layer's own mean, "
+             "so the difference from the homogeneous bed is the heterogeneity alone. The window by risk keeps "
+             "the energy densities where every swept track has at most 5 % of its length unfused (d &lt; t) "
+             "and at most 5 % over-sintered (d &gt; 2t).</p>"]
+    side = []
+    for name, s2 in study["sintering"].items():
+        side.append({"bed": f"homogeneous ({name} porosity {s2['porosity']:.3f})",
+                     "layer (u m/s, t mm)": f"-, {study['layer_thickness_mm']}",
+                     **_window_cells(s2.get("window"))})
+    for name, h in study["heterogeneous"].items():
+        lay = h["layer"]
+        hom = h.get("homogeneous") or {}
+        side.append({"bed": f"homogeneous, as the {name} layer (porosity {h['porosity']:.3f})",
+                     "layer (u m/s, t mm)": f"-, {lay['layer_thickness_mm']:g}",
+                     **_window_cells(hom.get("window"))})
+        side.append({"bed": f"mapped {name} layer (porosity {h['porosity']:.3f})",
+                     "layer (u m/s, t mm)": f"{lay['speed_m_s']:g}, {lay['layer_thickness_mm']:g}",
+                     **_window_cells(h.get("window")),
+                     **{k: v for k, v in h.get("track_spread", {}).items()}})
+    cols = ["bed", "layer (u m/s, t mm)", "window E_P (J/mm²)", "window by risk E_P (J/mm²)",
+            "contour E_P (J/mm²)", "interior E_P (J/mm²)", "max hatch (mm)", "mean_depth_sd_mm", "mean_lack_of_fusion_fraction", "mean_over_sintering_fraction"]
+    parts.append(_table(side, cols))
+    for name, h in study["heterogeneous"].items():
+        parts.append(f"<h3>Mapped {html.escape(name)} layer: melt pools along the track</h3>")
+        if h.get("error"):
+            parts.append(f"<p class='note'>{html.escape(h['error'])}</p>")
+        parts.append(_table(h.get("rows", []), ["power_W", "speed_mm_s", "energy_density_J_mm2", "depth_mm",
+                                                "depth_sd_mm", "depth_min_mm", "depth_max_mm", "width_mm",
+                                                "width_sd_mm", "peak_temperature_C", "lack_of_fusion_fraction",
+                                                "over_sintering_fraction"]))
+        files = h.get("files", {})
+        parts.append(_img(files.get("window_png", ""), f"laser window on the mapped {name} layer"))
+    return "\n".join(parts)

@@ -1,0 +1,221 @@
+"""The whole method in one command: spreading -> optimal layer -> sintering -> laser window.
+
+Stage 1's spreading study gives the spreading window, the optimal (smallest
+acceptable) thickness and the packing of the layer there; stage 2 runs with that
+thickness and the measured powder porosity (1 - packing fraction) instead of the
+tap-density value (or beside it: `porosity = "both"`), and gives the laser
+window, contour and interior parameters.  Everything lands in study.json and a
+self-contained report.html.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .. import __version__
+from ..errors import InputError, from_validation
+from ..io import read_toml
+
+
+class SpreadingSection(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    design: Literal["speed", "thickness", "both", "grid"] = "both"
+    seeds: int = Field(3, ge=1, le=100)
+    speeds_m_s: Optional[list[float]] = None
+    thicknesses_mm: Optional[list[float]] = None
+    choose_speed_m_s: Optional[float] = None
+    case: dict = Field(default_factory=dict)       # SpreadCase fields (bed, particles, ...)
+    engine: Literal["builtin", "lammps"] = "builtin"
+    lammps: dict = Field(default_factory=dict)     # ranks, launcher, executable, timeout_s
+    criteria: dict = Field(default_factory=dict)   # spreading_window.WindowCriteria fields
+
+
+class SinteringSection(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    points: Optional[list[tuple[float, float]]] = None   # (power_W, speed_mm_s)
+    mesh: str = "reference"
+    porosity: Literal["measured", "tap", "both"] = "measured"
+    calibration: Optional[str] = None
+    fallback_layer_thickness_mm: float = Field(0.13, gt=0)
+    haz_outer_C: Optional[float] = None
+    # also run the sweep on the spread layers themselves, mapped onto the thermal mesh
+    # (issue 7): the optimal layer and a poor one, windows side by side with the homogeneous bed
+    heterogeneous: bool = False
+    poor_layer: Optional[tuple[float, float]] = None  # (speed_m_s, thickness_mm); None: fastest, thinnest
+    smoothing_mm: Optional[float] = Field(None, gt=0)  # mapping smoothing length; None: the layer's D50
+
+
+class MachineSection(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    power_max_W: float = Field(50.0, gt=0)
+    speed_min_mm_s: float = Field(500.0, gt=0)
+    speed_max_mm_s: float = Field(5000.0, gt=0)
+
+
+class StudyCase(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    material: str = "peek"
+    spreading: SpreadingSection = Field(default_factory=SpreadingSection)
+    sintering: SinteringSection = Field(default_factory=SinteringSection)
+    machine: MachineSection = Field(default_factory=MachineSection)
+
+    @classmethod
+    def build(cls, data: dict) -> "StudyCase":
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            raise from_validation(exc, "study case") from None
+
+    @classmethod
+    def from_toml(cls, path) -> "StudyCase":
+        return cls.build(read_toml(path, "CASE.toml"))
+
+
+def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "local",
+              workers: int | None = None, progress: bool = True) -> dict:
+    """Run both stages and write study.json + report.html into out_dir."""
+    from ..sintering.calibration import apply_calibration
+    from ..io import inside, out_dir as _out, read_json, write_json
+    from ..materials import load_material
+    from ..sintering.track import SinterSettings
+    from ..spreading.study import run_spreading_study
+
+    t0 = time.perf_counter()
+    root = _out(out_dir)
+    mat = load_material(case.material)
+    sp = case.spreading
+    stage1 = run_spreading_study(case.material, design=sp.design, seeds=sp.seeds, speeds_m_s=sp.speeds_m_s,
+                                 thicknesses_mm=sp.thicknesses_mm, case=sp.case, criteria=sp.criteria,
+                                 choose_speed_m_s=sp.choose_speed_m_s, out_dir=inside(root, "spreading"),
+                                 scheduler=scheduler, workers=workers, progress=progress,
+                                 engine=sp.engine, lammps=sp.lammps)
+    win1 = stage1["window"]
+    notes = []
+    t_opt = win1.get("optimal_thickness_mm")
+    pf = win1.get("packing_fraction")
+    if t_opt is None:
+        t_opt = case.sintering.fallback_layer_thickness_mm
+        notes.append(f"No acceptable layer: {win1.get('reason')}. The sintering stage ran at the fallback "
+                     f"thickness {t_opt} mm with the tap-density porosity.")
+        pf = None
+    if case.sintering.calibration:
+        mat = apply_calibration(mat, read_json(case.sintering.calibration, "sintering.calibration"))
+    variants = []
+    if pf is not None and case.sintering.porosity in ("measured", "both"):
+        variants.append(("measured", 1.0 - float(pf)))
+    if pf is None or case.sintering.porosity in ("tap", "both"):
+        variants.append(("tap", mat.porosity))
+    stage2 = {}
+    for name, porosity in variants:
+        s = SinterSettings(layer_thickness_m=t_opt * 1e-3, mesh=case.sintering.mesh, porosity=porosity,
+                           haz_outer_C=case.sintering.haz_outer_C)
+        # e.g. no window at this thickness: reported with its melt pools, no crash
+        stage2[name] = {"porosity": porosity,
+                        **_sinter_or_report(mat, case, s, inside(root, f"sintering_{name}"), progress, None, None)}
+        if "error" in stage2[name]:
+            notes.append(f"Sintering ({name} porosity {porosity:.3f}): {stage2[name]['error']}")
+    hetero = {}
+    if case.sintering.heterogeneous:
+        hetero = _heterogeneous_stage(case, mat, stage1["rows"], win1, root, progress, notes)
+    study = {
+        "software": f"pbfwindow {__version__}",
+        "case": case.model_dump(),
+        "material": mat.key,
+        "spreading": {"window": win1, "rows": stage1["rows"], "failed": stage1["failed"],
+                      "files": stage1["files"], "wall_s": stage1["wall_s"]},
+        "layer_thickness_mm": t_opt,
+        "packing_fraction": pf,
+        "sintering": stage2,
+        "heterogeneous": hetero,
+        "notes": notes,
+        "wall_s": time.perf_counter() - t0,
+    }
+    from .report import write_report
+    study["files"] = {"report_html": str(write_report(study, inside(root, "report.html")))}
+    study["files"]["study_json"] = str(write_json(inside(root, "study.json"), study))
+    return study
+
+
+def pick_layers(rows: list[dict], window: dict, poor: tuple[float, float] | None = None) -> dict:
+    """The spread layers to sinter as mapped beds: {"optimal": row, "poor": row} (seed 0 first).
+
+    optimal: the optimal (speed, thickness) of the spreading window (absent if none);
+    poor: the given (speed, thickness), else a fast spread of a thin layer: the fastest
+    speed tested, at the thinnest thickness tested at that speed (issue 7).
+    """
+    def at(u, t):
+        hits = [r for r in rows if abs(r["speed_m_s"] - u) < 1e-9 and abs(r["layer_thickness_mm"] - t) < 1e-9]
+        return min(hits, key=lambda r: r["seed"]) if hits else None
+
+    out = {}
+    if window.get("optimal_thickness_mm") is not None:
+        r = at(window["speed_m_s"], window["optimal_thickness_mm"])
+        if r is not None:
+            out["optimal"] = r
+    if poor is not None:
+        r = at(float(poor[0]), float(poor[1]))
+        if r is None:
+            raise InputError("sintering.poor_layer", list(poor), "is not a (speed_m_s, thickness_mm) point of "
+                             "the spreading study")
+        out["poor"] = r
+    elif rows:
+        u = max(r["speed_m_s"] for r in rows)
+        t = min(r["layer_thickness_mm"] for r in rows if abs(r["speed_m_s"] - u) < 1e-9)
+        out["poor"] = at(u, t)
+    return out
+
+
+def _track_spread(rows: list[dict]) -> dict:
+    """Means over the sweep of the along-track spread of the melt pool."""
+    import numpy as np
+    keys = ("depth_sd_mm", "width_sd_mm", "lack_of_fusion_fraction", "over_sintering_fraction")
+    return {f"mean_{k}": float(np.mean([float(r[k]) for r in rows])) for k in keys if rows and k in rows[0]}
+
+
+def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_state, smoothing_m) -> dict:
+    """One sintering sweep: {window, rows, wall_s, files}, or {error, rows} when no window exists."""
+    from pathlib import Path
+
+    from ..io import read_csv
+    from ..sintering.track import run_sinter
+    try:
+        res = run_sinter(mat, points=case.sintering.points, settings=settings, out_dir=out_dir,
+                         machine=case.machine.model_dump(), scheduler=None, progress=progress,
+                         layer_state=layer_state, smoothing_m=smoothing_m)
+        return {"window": res["window"], "rows": res["rows"], "wall_s": res["wall_s"],
+                "files": {k: str(v) for k, v in res["files"].items()}}
+    except InputError as exc:   # no window on this bed: keep its melt pools, say why
+        csv = Path(out_dir) / "melt_pools.csv"
+        return {"error": str(exc), "rows": read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []}
+
+
+def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes) -> dict:
+    """Sinter sweeps on the mapped spread layers (optimal and poor), each with its own window."""
+    from pathlib import Path
+
+    from ..io import inside
+    from ..sintering.track import SinterSettings
+    out = {}
+    sm = None if case.sintering.smoothing_mm is None else case.sintering.smoothing_mm * 1e-3
+    for name, r in pick_layers(rows, win1, case.sintering.poor_layer).items():
+        state = Path(r["run_dir"]) / "layer.npz"
+        layer = {"speed_m_s": r["speed_m_s"], "layer_thickness_mm": r["layer_thickness_mm"], "seed": r["seed"],
+                 "packing_fraction": r["packing_fraction"], "density_mean_g_cm3": r["density_mean_g_cm3"],
+                 "density_sd_g_cm3": r["density_sd_g_cm3"], "state": str(state)}
+        porosity = 1.0 - float(r["packing_fraction"])   # the layer's own mean: only heterogeneity differs
+        s = SinterSettings(layer_thickness_m=r["layer_thickness_mm"] * 1e-3, mesh=case.sintering.mesh,
+                           porosity=porosity, haz_outer_C=case.sintering.haz_outer_C)
+        entry = {"layer": layer, "porosity": porosity,
+                 **_sinter_or_report(mat, case, s, inside(root, f"sintering_layer_{name}"), progress, state, sm)}
+        if "error" in entry:
+            notes.append(f"Mapped {name} layer (u = {r['speed_m_s']:g} m/s, "
+                         f"t = {r['layer_thickness_mm']:g} mm): {entry['error']}")
+        # the reference it is compared with, side by side: the homogeneous bed of its thickness and porosity
+        entry["homogeneous"] = _sinter_or_report(mat, case, s, inside(root, f"sintering_layer_{name}_homogeneous"),
+                                                 progress, None, None)
+        entry["track_spread"] = _track_spread(entry["rows"])
+        out[name] = entry
+    return out

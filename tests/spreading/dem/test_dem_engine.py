@@ -1,0 +1,101 @@
+"""Whole-system checks: energy conservation, periodic boundary, guard, determinism."""
+
+import numpy as np
+import pytest
+
+from pbfwindow.spreading.dem.engine import BlowUpError, Dem
+from pbfwindow.spreading.dem.factory import deposit
+from pbfwindow.spreading.dem.params import rayleigh_time_step
+from pbfwindow.errors import InputError
+
+W = 0.3e-3
+
+
+def _packing(n=200, seed=3, rmin=15e-6, rmax=30e-6):
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(rmin, rmax, n)
+    pos = deposit([(np.zeros((1, 3)), np.array([x])) for x in r], (0.0, 0.4e-3), W, rng)
+    return pos, r
+
+
+def test_energy_conserved_undamped_frictionless(make_table, peek_table):
+    """e = 1, mu = 0, no adhesion, no rolling friction: KE + PE constant within 0.5 %."""
+    par = make_table(peek_table, e=1.0, mu=0.0, mur=0.0, w=0.0)
+    pos, r = _packing()
+    pos[:, 2] += 20e-6                                  # drop from a little height
+    dt = 0.1 * rayleigh_time_step(r.min(), 1300, 1e8, 0.38)
+    d = Dem(pos, r, 1300, np.zeros(len(r), int), par, width_m=W, time_step_s=dt)
+    rng = np.random.default_rng(0)
+    d.set_body_velocity(v=rng.normal(0, 0.02, (len(r), 3)))
+    m = d.bm
+
+    def energy():
+        return d.kinetic_energy() + float(np.sum(m * 9.81 * d.bx[:, 2]))
+
+    e0 = energy()
+    ke0 = d.kinetic_energy()
+    d.run(20000)
+    assert d.kinetic_energy() > 0.1 * ke0               # still bouncing: nothing dissipated it
+    assert abs(energy() - e0) < 5e-3 * ke0 + 1e-3 * abs(e0 - float(np.sum(m * 9.81 * r)))
+
+
+def test_periodic_cluster_keeps_contacts_and_forces(peek_table):
+    """A cohesive cluster straddling y = 0 evolves exactly like the same cluster in the middle."""
+    pos, r = _packing(60, seed=5)
+    o = np.argsort(pos[:, 1])
+    pos, r = pos[o], r[o]
+    res = []
+    for shift in (0.0, 0.5 * W):
+        p = pos.copy()
+        p[:, 1] = (p[:, 1] + shift) % W
+        d = Dem(p, r, 1300, np.zeros(len(r), int), peek_table, width_m=W, time_step_s=2e-8)
+        rng = np.random.default_rng(2)
+        d.set_body_velocity(v=rng.normal(0, 0.05, (len(r), 3)))
+        d.run(5000)
+        x = d.bx.copy()
+        x[:, 1] = (x[:, 1] - shift) % W
+        res.append((x, d.bv.copy(), int(np.count_nonzero(d.hist[:, 6]))))
+    assert res[0][2] == res[1][2] and res[0][2] > 20
+    dy = res[0][0] - res[1][0]
+    dy[:, 1] -= W * np.round(dy[:, 1] / W)
+    assert np.abs(dy).max() < 1e-12
+    assert np.allclose(res[0][1], res[1][1], rtol=1e-7, atol=1e-10)
+
+
+def test_results_do_not_depend_on_thread_count(peek_table):
+    import numba
+    pos, r = _packing(120, seed=8)
+    out = []
+    for th in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+        numba.set_num_threads(th)
+        d = Dem(pos, r, 1300, np.zeros(len(r), int), peek_table, width_m=W, time_step_s=2e-8)
+        d.parallel_min_spheres = 0
+        d.run(3000)
+        out.append(d.bx.copy())
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    assert np.array_equal(out[0], out[1])
+
+
+def test_blow_up_guard_names_time_step(peek_table):
+    pos, r = _packing(50, seed=1)
+    dt_r = rayleigh_time_step(r.min(), 1300, 1e8, 0.38)
+    d = Dem(pos, r, 1300, np.zeros(len(r), int), peek_table, width_m=W, time_step_s=30 * dt_r)
+    d.set_body_velocity(v=np.tile([0.0, 0.0, -1.0], (len(r), 1)))
+    with pytest.raises(BlowUpError) as ei:
+        d.run(5000)
+    assert "time_step_s" in str(ei.value) and "try time_step_s <=" in str(ei.value)
+
+
+def test_initial_overlap_is_refused(peek_table):
+    with pytest.raises(InputError, match="initial overlap"):
+        Dem([[0, 0, 1e-3], [30e-6, 0, 1e-3]], [20e-6, 20e-6], 1300, [0, 0], peek_table,
+            width_m=W, time_step_s=1e-8)
+
+
+def test_particles_leaving_the_domain_are_counted(peek_table):
+    d = Dem([[0, 0.1e-3, 1e-3]], [20e-6], 1300, [0], peek_table, width_m=W, time_step_s=1e-7,
+            domain=(-1e-3, 1e-3, -1e-3, 1e-2))
+    d.set_body_velocity(v=np.array([[50.0, 0, 0]]))
+    d.max_speed = 100.0
+    d.run(400)
+    assert d.lost == 1 and d.bactive[0] == 0

@@ -1,0 +1,144 @@
+"""The spreading study: design points, seeds, resume after a kill, Dask workers."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pbfwindow.errors import InputError
+from pbfwindow.spreading.study import design_points, run_spreading_study
+
+def test_design_points_follow_method():
+    assert design_points("speed") == [(u, 0.12) for u in (0.1, 0.2, 0.3, 0.4, 0.5)]
+    assert design_points("thickness") == [(0.2, t) for t in (0.10, 0.11, 0.12, 0.13, 0.14, 0.15)]
+    assert len(design_points("grid")) == 30
+    assert len(design_points("both")) == 10   # (0.2, 0.12) is shared
+    with pytest.raises(InputError, match="speed_m_s"):
+        design_points("speed", speeds_m_s=[-0.1])
+    with pytest.raises(InputError, match="--design"):
+        design_points("diagonal")
+
+
+def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loose_criteria):
+    kw = dict(design="thickness", seeds=2, speeds_m_s=[0.4], thicknesses_mm=[0.15, 0.2], case=tiny_case,
+              criteria=loose_criteria, out_dir=tmp_path, scheduler=None, progress=False)
+    res = run_spreading_study(coarse_material, **kw)
+    assert len(res["rows"]) == 4 and not res["failed"]
+    rows = list(csv.DictReader(open(tmp_path / "spreading.csv")))
+    assert list(rows[0]) == ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
+                             "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
+                             "bare_patch_fraction", "particles", "wall_s", "time_step_s"]
+    assert {r["seed"] for r in rows} == {"0", "1"}
+    # different seeds give different layers, the same seed the same one
+    by = {(r["layer_thickness_mm"], r["seed"]): float(r["density_mean_g_cm3"]) for r in rows}
+    assert by[("0.15", "0")] != by[("0.15", "1")]
+    w = json.loads((tmp_path / "spreading_window.json").read_text())
+    assert w["optimal_thickness_mm"] == pytest.approx(0.15) and w["speed_m_s"] == pytest.approx(0.4)
+    assert w["criteria"]["max_bare_fraction"] == 1.0
+    assert (tmp_path / "spreading_density_vs_thickness.png").is_file()
+    from pbfwindow.spreading.study import current_row
+    stale = dict(res["rows"][0], analysis_version=1, density_mean_g_cm3=0.0)
+    stale.pop("time_step_s")
+    fresh = current_row(stale)      # an older analysis is redone from layer.npz, DEM is not
+    assert fresh["density_mean_g_cm3"] == res["rows"][0]["density_mean_g_cm3"]
+    assert fresh["time_step_s"] == res["rows"][0]["time_step_s"]
+    again = run_spreading_study(coarse_material, **kw)
+    assert again["reused"] == 4
+    assert [r["density_mean_g_cm3"] for r in again["rows"]] == [r["density_mean_g_cm3"] for r in res["rows"]]
+
+
+def test_no_acceptable_point_is_reported(tmp_path, coarse_material, tiny_case):
+    res = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
+                              thicknesses_mm=[0.15], case=tiny_case, out_dir=tmp_path, scheduler=None,
+                              criteria={"max_bare_fraction": 0.0, "sq_max_fraction_of_d50": 0.01},
+                              progress=False)
+    assert res["window"]["optimal_thickness_mm"] is None
+    assert "fails" in res["window"]["reason"]
+
+
+def test_killed_study_resumes(tmp_path, coarse_material, tiny_case):
+    """SIGKILL the CLI once the first point is stored; the rerun redoes only the rest."""
+    case = tmp_path / "case.toml"
+    case.write_text("".join(f"{k} = {v}\n" for k, v in tiny_case.items()))
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "pbfwindow.cli", "spreading-study", "--material", coarse_material,
+            "--design", "thickness", "--speeds-m-s", "0.4", "--thicknesses-mm", "0.15", "0.2", "0.25", "--seeds", "1",
+            "--case", str(case), "--scheduler", "none", "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list((out / "points").glob("*.json")) if (out / "points").exists() \
+            else time.time() < deadline:
+        time.sleep(0.2)
+        if proc.poll() is not None:
+            break
+    os.kill(proc.pid, signal.SIGKILL) if proc.poll() is None else None
+    proc.wait()
+    done = len(list((out / "points").glob("*.json")))
+    assert 1 <= done <= 3
+    assert not (out / "spreading_window.json").exists() or done == 3
+    subprocess.run(argv, check=True, timeout=600)
+    assert len(list((out / "points").glob("*.json"))) == 3
+    assert len(list(csv.DictReader(open(out / "spreading.csv")))) == 3
+
+
+@pytest.mark.slow
+def test_two_dask_workers(tmp_path, coarse_material, tiny_case, loose_criteria):
+    pytest.importorskip("dask.distributed")
+    res = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
+                              thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria, out_dir=tmp_path,
+                              scheduler="local", workers=2, progress=False)
+    assert len(res["rows"]) == 2 and not res["failed"]
+    local = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
+                                thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria,
+                                out_dir=tmp_path / "inproc", scheduler=None, progress=False)
+    # the same inputs give the same layers whether run on Dask workers or in process
+    assert [r["density_mean_g_cm3"] for r in res["rows"]] == pytest.approx(
+        [r["density_mean_g_cm3"] for r in local["rows"]], rel=1e-9)
+
+
+def test_blow_up_is_retried_at_half_the_step_then_reported(tmp_path, monkeypatch, coarse_material, tiny_case):
+    from pbfwindow.spreading import dem as dem_pkg
+    from pbfwindow.spreading.dem.engine import BlowUpError
+    from pbfwindow.spreading.study import spread_and_analyze
+    from pbfwindow.sweep import PointFailed
+    real = dem_pkg.spread
+    safeties = []
+
+    def flaky(case, run_dir, **kw):
+        safeties.append(case.time_step_safety)
+        if len(safeties) == 1:
+            raise BlowUpError("time_step_s", 1.6e-8, "overlap 0.5 R")
+        return real(case, run_dir, **kw)
+
+    monkeypatch.setattr(dem_pkg, "spread", flaky)
+    case = dict(tiny_case, material=coarse_material, speed_m_s=0.4, layer_thickness_m=0.2e-3, seed=0)
+    row = spread_and_analyze({"case": case, "run_dir": str(tmp_path / "run"), "threads": 1})
+    assert safeties == [0.3, 0.15]
+    assert row["retries"] == 1 and row["run_dir"].endswith("run_dt2")
+    assert row["density_mean_g_cm3"] > 0
+
+    def always(case, run_dir, **kw):
+        raise BlowUpError("time_step_s", 1.6e-8, "speed 1e3 m/s")
+
+    monkeypatch.setattr(dem_pkg, "spread", always)
+    with pytest.raises(PointFailed, match="safety 0.075"):
+        spread_and_analyze({"case": case, "run_dir": str(tmp_path / "run2"), "threads": 1})
+
+
+def test_study_tasks_fill_in_the_study_bed_dose_and_blend_coarse_graining(tmp_path):
+    from pbfwindow.spreading.study import DEFAULT_DOSE_FACTOR, STUDY_BED, STUDY_FIBRE_COARSE_GRAIN, study_tasks
+    peek = study_tasks("peek", [(0.2, 0.12)], 2, None, tmp_path)
+    assert len(peek) == 2 and [t["case"]["seed"] for t in peek] == [0, 1]
+    c = peek[0]["case"]
+    assert c["dose_factor"] == DEFAULT_DOSE_FACTOR and "fibre_coarse_grain" not in c
+    assert all(c[k] == v for k, v in STUDY_BED.items())
+    cf = study_tasks("peek-cf30", [(0.2, 0.12)], 1, {"bed_width_m": 0.4e-3, "particles": 500}, tmp_path)[0]["case"]
+    assert cf["fibre_coarse_grain"] == STUDY_FIBRE_COARSE_GRAIN and cf["bed_width_m"] == 0.4e-3
+    assert "dose_factor" not in cf and cf["particles"] == 500      # the user's pile wins
+    with pytest.raises(InputError, match="layer_thickness"):
+        study_tasks("peek", [(0.2, 3.0)], 1, None, tmp_path)       # validated before any run
