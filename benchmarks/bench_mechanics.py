@@ -23,14 +23,9 @@ import numpy as np
 
 from pbfwindow.materials import load_material
 from pbfwindow.sintering.mechanics import ElasticProperties, solve_history
-from pbfwindow.sintering.mechanics.history import (
-    MechanicsSettings,
-    element_mean,
-    mechanics_from_thermal,
-    thermal_for_mechanics,
-)
+from pbfwindow.sintering.mechanics.history import MechanicsSettings, element_mean, mechanics_from_thermal
 from pbfwindow.sintering.mechanics.solver import crop_box
-from pbfwindow.sintering.track import SinterSettings, simulate_track
+from pbfwindow.sintering.track import SinterSettings, simulate_track, thermal_for_mechanics
 
 CASES = {"contour": 0.0199, "interior": 0.0181}
 SPEED = 3000.0

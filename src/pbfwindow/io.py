@@ -11,6 +11,7 @@ import io as _io
 import json
 import os
 import tempfile
+import tomllib
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
@@ -156,7 +157,6 @@ def read_csv(path, required: Sequence[str], what: str = "CSV file") -> list[dict
 
 def read_toml(path, what: str = "TOML file") -> dict:
     """A TOML file as a dict; a missing or malformed file is an InputError."""
-    import tomllib
     p = Path(path)
     if not p.is_file():
         raise InputError(what, str(path), "file not found")

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from tqdm.auto import tqdm
+
 from .errors import InputError
 from .io import read_json, write_json
 
@@ -82,7 +84,6 @@ def run_points(fn: Callable[[dict], dict], tasks: list[dict], store_dir: str | P
         if store is not None:
             write_json(store / f"{point_key(tasks[idx])}.json", {"task": tasks[idx], "result": res})
 
-    from tqdm.auto import tqdm
     bar = tqdm(total=len(tasks), initial=reused, desc=desc, disable=not progress, unit="pt")
     if scheduler is None:
         for idx in todo:
@@ -90,7 +91,7 @@ def run_points(fn: Callable[[dict], dict], tasks: list[dict], store_dir: str | P
             done(idx, res, err)
             bar.update(1)
     else:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster, as_completed   # dask: only for a cluster
         cluster = None
         if scheduler == "local":
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,

@@ -1,4 +1,4 @@
-"""Particles -> solid-fraction field: the spread DEM layer on the thermal mesh (issue 7).
+"""Particles -> solid-fraction field: the spread DEM layer on the thermal mesh.
 
 Conservative mapping (docs/mapping.md):
 * layer spheres: the non-fixed spheres of the state whose centres lie in the
@@ -25,19 +25,27 @@ Conservative mapping (docs/mapping.md):
   column's bottom is full), so every column keeps its solid volume.
 The loop over spheres is compiled (numba) and serial: it runs once per track,
 not per time step, and a serial scatter has no write conflicts.
+
+`LayerBed` hands a layer to the sintering stage as a bed builder (the stage calls it
+with each track's mesh), and `sinter_on_layer` runs the sintering stage on a layer.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 
-from ..errors import InputError
+from ..errors import InputError, require_positive
 from ..particles import ParticleState
 from ..sintering.thermal.bed import BedField
 from ..sintering.thermal.mesh import Mesh
+from ..sintering.thermal.properties import BedProperties
+from ..sintering.track import SinterSettings, run_sinter
+from ..spreading.layer import central_region
 
 _KERNEL_REACH = 8.0  # Gaussian tails beyond 8 sigma (< 1e-15) are left out
 
@@ -143,7 +151,6 @@ def solid_fraction_field(state: ParticleState, mesh: Mesh, reference_solid_fract
     x_centre_m: thermal x where the window's centre goes (default the middle of the mesh,
     i.e. the middle of the track).  BedField.info records what was mapped.
     """
-    from ..spreading.layer import central_region
     s_ref = float(reference_solid_fraction)
     if not 0.0 < s_ref <= 1.0:
         raise InputError("reference solid fraction", s_ref, "must lie in (0, 1]")
@@ -207,3 +214,48 @@ def solid_fraction_field(state: ParticleState, mesh: Mesh, reference_solid_fract
             "y_periods": float((mesh.y[-1] - mesh.y[0]) / W),
             "capped_volume_m3": moved}
     return BedField(s, s_ref, info=info)
+
+
+@dataclass(frozen=True)
+class LayerBed:
+    """A spread layer mapped onto each track's mesh: a BedBuilder of pbfwindow.sintering.track.
+
+    Plain data (picklable for Dask workers): the layer's particle state is read again
+    on the worker and mapped onto the mesh of the track at hand.
+    """
+
+    path: str                          # the particle state (.npz), resolved
+    smoothing_m: float | None = None   # mapping smoothing length; None: the layer's D50
+    source: str = ""                   # the path as the user gave it (sinter.json "layer_state")
+    layer_thickness_m: float = 0.0     # the layer's roller gap
+
+    @classmethod
+    def load(cls, path, smoothing_m: float | None = None) -> "LayerBed":
+        """Check the file (a finished layer) and the smoothing length before any track runs."""
+        resolved = str(Path(path).resolve())
+        state = ParticleState.load(resolved)
+        sm = None if smoothing_m is None else float(require_positive("smoothing (m)", smoothing_m))
+        return cls(resolved, sm, str(path), float(state.layer_thickness_m))
+
+    @property
+    def key(self) -> dict:
+        """What identifies the bed in each track's task (and its resume key)."""
+        key = {"layer_state_path": self.path}
+        if self.smoothing_m is not None:
+            key["smoothing_m"] = self.smoothing_m
+        return key
+
+    def __call__(self, mesh: Mesh, props: BedProperties) -> BedField:
+        state = ParticleState.load(self.path)
+        return solid_fraction_field(state, mesh, 1.0 - props.porosity, smoothing_m=self.smoothing_m)
+
+
+def sinter_on_layer(material, layer, *, smoothing_m: float | None = None, settings=None, **run) -> dict:
+    """`run_sinter` on a spread layer (particle state .npz) mapped onto every track's mesh.
+
+    The layer's own thickness replaces settings.layer_thickness_m; `run` goes to run_sinter.
+    """
+    bed = LayerBed.load(layer, smoothing_m)
+    s = settings or SinterSettings()
+    s = SinterSettings(**dict(s.to_dict(), layer_thickness_m=bed.layer_thickness_m))
+    return run_sinter(material, settings=s, bed=bed, **run)

@@ -14,7 +14,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..errors import InputError
-from ..io import atomic_path
+from ..io import atomic_path, inside, write_json
+from ..io import out_dir as make_out_dir
 from .window import (
     FIT_FORMS,
     SPOT_DIAMETER_MM,
@@ -196,9 +197,7 @@ def plot_validation(result: Mapping, path) -> Path:
 def write_window_outputs(rows, window: Mapping, out_dir, *, plots: bool = True) -> dict[str, Path]:
     """window.json (+ window.png, fits.png) into out_dir, each written atomically;
     the JSON comes last, so its presence means the set is complete."""
-    from ..io import inside, write_json
-    from ..io import out_dir as _out_dir
-    root = _out_dir(out_dir)
+    root = make_out_dir(out_dir)
     paths = {}
     if plots:
         paths["window_png"] = plot_window(window, inside(root, "window.png"))

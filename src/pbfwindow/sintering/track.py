@@ -5,18 +5,32 @@ or the one measured on the spread layer), preheated, scanned by one straight
 track; the melt pool figures are taken over the steady part of the track at
 the end of the scan (post-scan conduction deepens the pool further: see
 docs/thermal.md).  The layer thickness sets the mesh depth and the window's
-depth criteria.
+depth criteria.  A heterogeneous bed (a spread layer) comes in from the caller
+as a BedField or as a builder of one (see `BedBuilder`); this module never sees
+particles.  The stress of the window's tracks (thermal_for_mechanics,
+run_mechanics_for_track, mechanics_for_window) runs the thermal model here and
+hands its result to pbfwindow.sintering.mechanics.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass
+from functools import partial
+from typing import Callable, Protocol
 
 from ..errors import InputError, require_positive
+from ..io import inside, read_csv, write_csv, write_json
+from ..io import out_dir as make_out_dir
 from ..materials import Material, load_material
+from ..sweep import run_points
+from .mechanics.elastic import ElasticProperties
+from .mechanics.history import MechanicsSettings, mechanics_from_thermal
 from .melt_pool import MeltPool, melt_pool_metrics
-from .thermal import MESH_PRESETS, Beam, BedProperties, build_mesh, simulate, single_track
+from .thermal import MESH_PRESETS, Beam, BedField, BedProperties, build_mesh, simulate, single_track
+from .thermal.mesh import Mesh
 from .thermal.solver import ThermalResult
+from .window import window_from_melt_pools
 
 SPOT_DIAMETER_M = 0.6e-3
 
@@ -92,17 +106,35 @@ def track_setup(material: Material, power_W: float, speed_mm_s: float, s: Sinter
     return props, path, beam, mesh, preheat
 
 
+class BedBuilder(Protocol):
+    """A heterogeneous bed for every track of a sweep, built on each track's own mesh.
+
+    Called with the track's mesh and homogeneous bed properties, it returns the
+    BedField on that mesh.  `key`: plain data that identifies the bed (stored with
+    every track and part of its resume key); `source`: what the bed was made from,
+    as the user named it (recorded in sinter.json).  Picklable, so that a sweep can
+    hand it to Dask workers.  pbfwindow.coupling.mapping.LayerBed is one: a spread
+    layer's particle state mapped onto the mesh.
+    """
+
+    key: dict
+    source: str
+
+    def __call__(self, mesh: Mesh, props: BedProperties) -> BedField: ...
+
+
 def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
                    settings: SinterSettings | None = None, *, attenuation_per_m=None,
                    absorptivity=None, props: BedProperties | None = None,
                    snapshot_times_s: tuple[float, ...] = (), dwell_s: float | None = None,
-                   watch_C: float | None = None, bed=None, layer_state=None,
-                   smoothing_m: float | None = None) -> tuple[MeltPool, ThermalResult]:
+                   watch_C: float | None = None,
+                   bed: BedField | Callable[[Mesh, BedProperties], BedField] | None = None,
+                   ) -> tuple[MeltPool, ThermalResult]:
     """One straight track at (P, v): the melt pool and the full thermal result.
 
-    bed: a BedField on this track's mesh (thermal/bed.py); or layer_state: a spread layer's
-    ParticleState (or its .npz path), mapped onto the mesh by pbfwindow.coupling.mapping with the
-    smoothing length smoothing_m (default the layer's D50).  Neither: the homogeneous bed.
+    bed: a BedField on this track's mesh (thermal/bed.py), or a builder called with
+    (mesh, props) that returns one (e.g. a spread layer mapped onto the mesh, see
+    BedBuilder).  None: the homogeneous bed.
 
     snapshot_times_s: extra times (s) at which the whole field is kept; the run goes on
     until the last one (bounded by dwell_s, default settings.dwell_s).
@@ -112,13 +144,8 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
     props, path, beam, mesh, preheat = track_setup(material, power_W, speed_mm_s, s,
                                                    attenuation_per_m=attenuation_per_m,
                                                    absorptivity=absorptivity, props=props)
-    if layer_state is not None:
-        if bed is not None:
-            raise InputError("bed", "bed and layer_state", "give one of them, not both")
-        from ..coupling.mapping import solid_fraction_field
-        from ..particles import ParticleState
-        st = layer_state if isinstance(layer_state, ParticleState) else ParticleState.load(layer_state)
-        bed = solid_fraction_field(st, mesh, 1.0 - props.porosity, smoothing_m=smoothing_m)
+    if bed is not None and not isinstance(bed, BedField):
+        bed = bed(mesh, props)
     res = simulate(props, path, beam, mesh, preheat_C=preheat, ambient_C=s.ambient_C,
                    dT_tol_K=s.dT_tol_K, dwell_max_s=s.dwell_s if dwell_s is None else dwell_s,
                    watch_C=s.haz_outer_C if watch_C is None else watch_C,
@@ -148,15 +175,13 @@ def melt_pool_row(power_W, speed_mm_s, mp: MeltPool, spot_diameter_mm: float) ->
             "over_sintering_fraction": mp.over_sintering_fraction}
 
 
-def _track_task(task: dict) -> dict:
+def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:
     """Sweep task (plain data in, plain data out: runs in-process or on a Dask worker)."""
-    from ..materials import Material as _M
-    material = _M.model_validate(task["material"])
+    material = Material.model_validate(task["material"])
     s = SinterSettings(**task["settings"])
-    mp, res = simulate_track(material, task["power_W"], task["speed_mm_s"], s,
-                             layer_state=task.get("layer_state_path"), smoothing_m=task.get("smoothing_m"))
+    mp, res = simulate_track(material, task["power_W"], task["speed_mm_s"], s, bed=bed)
     if task.get("vtu_path"):
-        from .thermal.vtk import write_vtu
+        from .thermal.vtk import write_vtu   # meshio: imported when VTU files are asked for
         write_vtu(res, task["vtu_path"])
     row = melt_pool_row(task["power_W"], task["speed_mm_s"], mp, 2e3 * s.spot_radius_m)
     row.update({"nodes": res.mesh.n_nodes, "time_steps": res.steps, "wall_s": res.wall_s,
@@ -166,11 +191,11 @@ def _track_task(task: dict) -> dict:
 
 def sinter_sweep(material: Material | str, points=None, settings: SinterSettings | None = None,
                  *, store_dir=None, scheduler: str | None = None, progress: bool = True,
-                 vtu_dir=None, layer_state=None, smoothing_m: float | None = None) -> list[dict]:
+                 vtu_dir=None, bed: BedBuilder | None = None) -> list[dict]:
     """Melt pools of a list of (P [W], v [mm/s]) points, ordered by energy density.
 
-    layer_state: path of a spread layer's particle state (.npz): every track runs on that
-    layer mapped onto its mesh (the task carries the path, plain data, and maps inside).
+    bed: a BedBuilder: every track runs on the bed it builds on that track's mesh (each
+    task carries bed.key, plain data, so a changed bed is never taken from the store).
 
     vtu_dir: also write each track's fields there (track_P<P>W_v<v>mm_s.vtu).
     """
@@ -188,22 +213,14 @@ def sinter_sweep(material: Material | str, points=None, settings: SinterSettings
     mat = material.model_dump()
     tasks = [{"material": mat, "settings": s.to_dict(), "power_W": float(P), "speed_mm_s": float(v)}
              for P, v in pts]
-    if layer_state is not None:
-        from pathlib import Path
-
-        from ..particles import ParticleState
-        lp = str(Path(layer_state).resolve())
-        ParticleState.load(lp)  # fail early on a bad file
+    if bed is not None:
         for t in tasks:
-            t["layer_state_path"] = lp
-            if smoothing_m is not None:
-                t["smoothing_m"] = float(require_positive("smoothing (m)", smoothing_m))
+            t.update(bed.key)
     if vtu_dir is not None:
-        from ..io import inside
         for t in tasks:
             t["vtu_path"] = str(inside(vtu_dir, f"track_P{t['power_W']:g}W_v{t['speed_mm_s']:g}mm_s.vtu"))
-    from ..sweep import run_points
-    out = run_points(_track_task, tasks, store_dir, scheduler=scheduler, progress=progress, desc="tracks")
+    fn = _track_task if bed is None else partial(_track_task, bed=bed)
+    out = run_points(fn, tasks, store_dir, scheduler=scheduler, progress=progress, desc="tracks")
     if out.failed:
         msgs = "; ".join(f"P={t['power_W']} W v={t['speed_mm_s']} mm/s: {e}" for t, e in out.failed)
         raise RuntimeError(f"{len(out.failed)} sweep point(s) failed: {msgs}")
@@ -216,7 +233,6 @@ DEFAULT_MACHINE = {"power_min_W": 1.0, "power_max_W": 50.0, "speed_min_mm_s": 50
 
 def read_points(path) -> list[tuple[float, float]]:
     """A points CSV with columns power_W, speed_mm_s."""
-    from ..io import read_csv
     rows = read_csv(path, ["power_W", "speed_mm_s"], what="points file")
     pts = []
     for i, r in enumerate(rows, start=1):
@@ -229,37 +245,25 @@ def read_points(path) -> list[tuple[float, float]]:
 def run_sinter(material: Material | str = "peek", *, points=None, settings: SinterSettings | None = None,
                out_dir=None, machine: dict | None = None, scheduler: str | None = None,
                vtu: bool = False, progress: bool = True, plots: bool = True,
-               mechanics: bool = False, layer_state=None, smoothing_m: float | None = None) -> dict:
+               mechanics: bool = False, bed: BedBuilder | None = None) -> dict:
     """The sintering stage end to end: sweep -> melt_pools.csv -> window.json + plots.
 
     mechanics: also the thermal stress and distortion of the contour and interior tracks
     (pbfwindow.sintering.mechanics), stored in window["mechanics"].
-    layer_state: a spread layer's particle state (.npz path): the sweep and the window on
-    that mapped bed; its layer thickness replaces settings.layer_thickness_m.
+    bed: a BedBuilder (e.g. a spread layer mapped onto each track's mesh): the sweep and
+    the window on that bed; settings.layer_thickness_m should be the bed's layer
+    thickness (pbfwindow.coupling.mapping.sinter_on_layer sees to it).
     Returns {"rows", "window", "files", "wall_s"}.  Finished tracks are kept in
     out_dir/points/ so a rerun resumes.
     """
-    import time
-
-    from ..io import inside, write_csv, write_json
-    from ..io import out_dir as _out
-    from .window import window_from_melt_pools
-    from .plots import write_window_outputs
-
     t0 = time.perf_counter()
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinterSettings()
-    if layer_state is not None:
-        from dataclasses import replace
-
-        from ..particles import ParticleState
-        s = replace(s, layer_thickness_m=ParticleState.load(layer_state).layer_thickness_m)
     lim = dict(DEFAULT_MACHINE, **(machine or {}))
-    root = _out(out_dir) if out_dir is not None else None
+    root = make_out_dir(out_dir) if out_dir is not None else None
     vtu_dir = inside(root, "vtu") if (vtu and root is not None) else None
     rows = sinter_sweep(material, points, s, store_dir=inside(root, "points") if root else None,
-                        scheduler=scheduler, progress=progress, vtu_dir=vtu_dir,
-                        layer_state=layer_state, smoothing_m=smoothing_m)
+                        scheduler=scheduler, progress=progress, vtu_dir=vtu_dir, bed=bed)
     files = {}  # the melt pools are kept even when no window can be derived from them
     if root is not None:
         cols = MELT_POOL_COLUMNS + ["length_mm", "depth_sd_mm", "width_sd_mm", "depth_min_mm", "depth_max_mm",
@@ -274,16 +278,90 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
                         "absorptivity": material.optics.absorptivity,
                         "porosity": BedProperties.from_material(material, s.porosity).porosity}
     if mechanics:
-        from .mechanics.history import mechanics_for_window
         window["mechanics"] = mechanics_for_window(material, window, s,
                                                    out_dir=inside(root, "mechanics") if root else None)
     if root is not None:
         if vtu_dir is not None:
             files["vtu_dir"] = vtu_dir
+        from .plots import write_window_outputs   # matplotlib: imported when the plots are drawn
         files.update(write_window_outputs(rows, window, root, plots=plots))
         files["sinter_json"] = write_json(inside(root, "sinter.json"), {
             "material": material.key, "settings": s.to_dict(), "machine": lim,
             "optics": window["optics"], "points": len(rows),
-            "layer_state": str(layer_state) if layer_state is not None else None,
+            "layer_state": bed.source if bed is not None else None,
             "wall_s": time.perf_counter() - t0})
     return {"rows": rows, "window": window, "files": files, "wall_s": time.perf_counter() - t0}
+
+
+# ----------------------------------------------------------------------------- stress of the window's tracks
+
+def thermal_for_mechanics(material: Material, power_W: float, speed_mm_s: float, sinter_settings=None,
+                          mech: MechanicsSettings | None = None) -> ThermalResult:
+    """The thermal run of `simulate_track` with the snapshots the stress history needs.
+
+    The run goes on through the cooling snapshots (the thermal solver keeps stepping
+    until the last requested snapshot), so material that solidifies late is born in
+    its own step.
+    """
+    s = sinter_settings or SinterSettings()
+    m = mech or MechanicsSettings()
+    t_scan = s.track_length_m / (require_positive("speed_mm_s", speed_mm_s) * 1e-3)
+    snaps = tuple(f * t_scan for f in m.snapshot_fractions) + tuple(t_scan + 1e-3 * c for c in m.cooling_ms)
+    dwell = max([s.dwell_s] + [1e-3 * c for c in m.cooling_ms])
+    _, res = simulate_track(material, power_W, speed_mm_s, s, snapshot_times_s=snaps, dwell_s=dwell)
+    return res
+
+
+def run_mechanics_for_track(material: Material | str, power_W: float, speed_mm_s: float,
+                            sinter_settings=None, mech: MechanicsSettings | None = None, *,
+                            out_dir=None, name: str | None = None, thermal: ThermalResult | None = None,
+                            vtu: bool = True, vtu_all_steps: bool = False) -> dict:
+    """`pbfwindow sinter --mechanics` for one track: thermal run, stress history, outputs.
+
+    Returns {"summary": end-of-cooling summary, "report": full report, "files": {...}}.
+    With out_dir, writes <name>.json (report) and, if vtu, <name>.vtu (end of cooling)
+    atomically (vtu_all_steps: also <name>_step<NN>.vtu for every step of the history);
+    name defaults to mechanics_P{P}W_v{v}mm_s.  Input is checked before anything is written.
+    """
+    material = load_material(material) if isinstance(material, str) else material
+    P = require_positive("power_W", power_W)
+    v = require_positive("speed_mm_s", speed_mm_s)
+    m = mech or MechanicsSettings()
+    props = ElasticProperties.from_material(material)   # fail early on bad material data
+    root = make_out_dir(out_dir) if out_dir is not None else None
+    res = thermal if thermal is not None else thermal_for_mechanics(material, P, v, sinter_settings, m)
+    tm = mechanics_from_thermal(res, material, m, props=props)
+    rep = tm.report()
+    rep.update({"material": material.key, "power_W": P, "speed_mm_s": v,
+                "energy_density_J_mm2": P / (2e3 * res.beam.spot_radius_m * v),
+                "thermal_wall_s": res.wall_s})
+    files = {}
+    if root is not None:
+        stem = name or f"mechanics_P{P:g}W_v{v:g}mm_s"
+        if vtu:
+            from .mechanics.vtk import write_vtu   # meshio: imported when VTU files are asked for
+            files["vtu"] = write_vtu(tm.mesh, tm.final, inside(root, stem + ".vtu"), props)
+            if vtu_all_steps:
+                files["vtu_steps"] = [write_vtu(tm.mesh, st, inside(root, f"{stem}_step{i:02d}.vtu"), props)
+                                      for i, st in enumerate(tm.states)]
+        files["json"] = write_json(inside(root, stem + ".json"), rep)
+    return {"summary": rep["after_cooling"], "report": rep, "files": files, "mechanics": tm}
+
+
+def mechanics_for_window(material: Material | str, window: dict, sinter_settings=None,
+                         mech: MechanicsSettings | None = None, *, out_dir=None, vtu: bool = True) -> dict:
+    """Run `run_mechanics_for_track` at the window's contour and interior operating points.
+
+    Returns {"contour": summary, "interior": summary} (a point without power_W /
+    speed_mm_s, e.g. outside the machine limits, is skipped); with out_dir writes
+    <out_dir>/contour.{json,vtu} and interior.{json,vtu}.
+    """
+    out = {}
+    for key in ("contour", "interior"):
+        pt = window.get(key) or {}
+        if "power_W" not in pt or "speed_mm_s" not in pt:
+            continue
+        r = run_mechanics_for_track(material, pt["power_W"], pt["speed_mm_s"], sinter_settings, mech,
+                                    out_dir=out_dir, name=key, vtu=vtu)
+        out[key] = r["summary"]
+    return out

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import InputError, require_positive
 from ..io import read_csv
+from ..materials import Material, load_material
 from .window import SPOT_DIAMETER_MM, check_window, fit_value, load_window
 
 SPECIMEN_COLUMNS = ("power_W", "speed_mm_s", "hatch_mm", "tensile_MPa_mean", "tensile_MPa_sd")
@@ -98,7 +99,6 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
     every outside point.  material: key, TOML path or Material giving the solid
     density; default the window's material, else PEEK.
     """
-    from ..materials import Material, load_material
     win = load_window(window) if isinstance(window, (str, Path)) else check_window(window)
     win_mat = win.get("material") if isinstance(win.get("material"), str) else None
     if material is None:

@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, require_positive
+from ..io import read_csv, read_json
+from ..materials import Material, load_material
 
 SPOT_DIAMETER_MM = 0.6            # METHOD 3.2: Phi = 0.6 mm
 SSR_PEEK_C = (383.5, 588.07)      # METHOD 1.3: melt end .. decomposition onset of PEEK
@@ -518,7 +520,6 @@ def window_from_melt_pools(rows, *, layer_thickness_mm: float, material="peek",
     range from the rows, plus `risk` (risk_window) when the rows carry the along-track
     fractions.  `limits`: power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s,
     extrapolate (see derive_window)."""
-    from ..materials import Material, load_material
     mat = material if isinstance(material, Material) else load_material(material)
     fits = fit_melt_pools(rows, spot_diameter_mm=spot_diameter_mm)
     win = derive_window(fits, layer_thickness_mm=layer_thickness_mm, ssr_C=mat.ssr_C,
@@ -535,7 +536,6 @@ def window_from_melt_pools(rows, *, layer_thickness_mm: float, material="peek",
 
 def read_melt_pools(path) -> list[dict]:
     """Rows of a melt_pools.csv (columns MELT_POOL_COLUMNS; haz_mm and E may be empty)."""
-    from ..io import read_csv
     rows = read_csv(path, required=("power_W", "speed_mm_s", "width_mm", "depth_mm",
                                     "peak_temperature_C"), what="melt pool file")
     for r in rows:
@@ -580,5 +580,4 @@ def check_window(window, source: str = "window") -> dict:
 
 def load_window(path) -> dict:
     """Read and check a window.json."""
-    from ..io import read_json
     return check_window(read_json(path, what="window file"), source=str(path))

@@ -10,8 +10,24 @@ spreading window (`pbfwindow.spreading.window`).
 from __future__ import annotations
 
 import time
+from pathlib import Path
+
+import numba
 
 from ..errors import InputError, require_range
+from ..io import inside, read_json, write_csv
+from ..io import out_dir as make_out_dir
+from ..materials import load_material
+from ..particles import ParticleState
+from ..sweep import PointFailed, run_points
+from . import dem
+from .dem import SpreadCase
+from .dem.engine import BlowUpError
+from .lammps.detect import find_lammps
+from .lammps.run import LammpsRunError
+from .lammps.spread import spread_lammps
+from .layer import analyze_layer
+from .window import write_window_report
 
 #: METHOD 2.2: the reference design.
 SPEEDS_M_S = (0.1, 0.2, 0.3, 0.4, 0.5)
@@ -71,12 +87,8 @@ def _in_dask_worker() -> bool:
 
 def spread_and_analyze(task: dict) -> dict:
     """One study point: DEM spread -> layer analysis -> a spreading.csv row (plain data)."""
-    from .dem import SpreadCase, spread
     if _in_dask_worker():  # one numba thread per Dask worker: workers = cores
-        import numba
         numba.set_num_threads(max(1, int(task.get("threads", 1))))
-    from .dem.engine import BlowUpError
-    from ..sweep import PointFailed
     t0 = time.perf_counter()
     if task.get("engine", "builtin") == "lammps":
         case, res = _spread_lammps(task)
@@ -91,7 +103,7 @@ def spread_and_analyze(task: dict) -> dict:
         case = SpreadCase.build(**c)
         run_dir = task["run_dir"] if attempt == 0 else f"{task['run_dir']}_dt{2 ** attempt}"
         try:
-            res = spread(case, run_dir, resume=True, progress=False)
+            res = dem.spread(case, run_dir, resume=True, progress=False)
             break
         except BlowUpError as exc:
             errors.append(f"safety {case.time_step_safety:g}: {exc}")
@@ -103,10 +115,6 @@ def spread_and_analyze(task: dict) -> dict:
 
 def _spread_lammps(task: dict):
     """One point on LAMMPS (pbfwindow.spreading.lammps): the same case, the same layer state."""
-    from .dem import SpreadCase
-    from .lammps.run import LammpsRunError
-    from .lammps.spread import spread_lammps
-    from ..sweep import PointFailed
     case = SpreadCase.build(**task["case"])
     lmp = dict(task.get("lammps") or {})
     try:
@@ -120,8 +128,6 @@ def _spread_lammps(task: dict):
 
 def layer_metrics(layer, material: str) -> dict:
     """The layer-quality columns of a spreading.csv row."""
-    from .layer import analyze_layer
-    from ..materials import load_material
     d = analyze_layer(layer, load_material(material)).to_dict()
     surf = d["surface"]
     return {"density_mean_g_cm3": d["density_mean_g_cm3"], "density_sd_g_cm3": d["density_sd_g_cm3"],
@@ -138,10 +144,6 @@ def current_row(row: dict) -> dict:
     """
     if row.get("analysis_version") == LAYER_ANALYSIS_VERSION:
         return row
-    from pathlib import Path
-
-    from ..io import read_json
-    from ..particles import ParticleState
     run = Path(row["run_dir"])
     layer = ParticleState.load(run / "layer.npz")
     out = dict(row, **layer_metrics(layer, row["material"]))
@@ -169,9 +171,6 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     The user's case fields win; the study fills in its bed (STUDY_BED), a dosed pile
     and, for blends, the fibre coarse-graining.
     """
-    from .dem import SpreadCase
-    from ..io import inside
-    from ..materials import load_material
     mat = load_material(material)
     base = dict(case or {})
     base.pop("seed", None)
@@ -205,21 +204,16 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
     engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
     timeout_s); the built-in factory still makes and settles each pile.
     """
-    from ..io import inside, out_dir as _out, write_csv
-    from ..materials import load_material
-    from .window import write_window_report
     mat = load_material(material)
     if engine not in ("builtin", "lammps"):
         raise InputError("--engine", engine, "must be builtin or lammps")
     if engine == "lammps":
-        from .lammps.detect import find_lammps
         find_lammps((lammps or {}).get("executable"))   # a clear message before any point starts
     if int(seeds) < 1:
         raise InputError("--seeds", seeds, "must be >= 1")
-    root = _out(out_dir)
+    root = make_out_dir(out_dir)
     tasks = study_tasks(material, design_points(design, speeds_m_s, thicknesses_mm), seeds, case, root,
                         engine=engine, lammps=lammps)
-    from ..sweep import run_points
     t0 = time.perf_counter()
     out = run_points(spread_and_analyze, tasks, inside(root, "points"), scheduler=scheduler,
                      workers=workers, progress=progress, desc=f"spreading {mat.key}")
@@ -231,7 +225,6 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
                                                [[r[c] for c in ROW_COLUMNS] for r in rows]))
         files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
                                          material_models={mat.key: mat}))
-        from ..io import read_json
         window = read_json(files["json"])
     else:
         window = {"material": mat.key, "optimal_thickness_mm": None, "acceptable": [],

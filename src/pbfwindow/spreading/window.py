@@ -40,8 +40,12 @@ from typing import Iterable, Literal, Mapping, Optional
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from scipy.special import stdtrit
 
 from ..errors import InputError
+from ..io import atomic_path, inside, read_csv, write_json
+from ..io import out_dir as make_out_dir
+from ..materials import load_material
 
 KEY_COLUMNS = ("material", "speed_m_s", "layer_thickness_mm", "seed")
 METRIC_COLUMNS = ("density_mean_g_cm3", "density_sd_g_cm3", "packing_fraction",
@@ -96,7 +100,6 @@ def make_criteria(criteria=None, **overrides) -> WindowCriteria:
 
 def read_spreading_table(path) -> list[dict]:
     """Rows of a spreading.csv, checked (see check_rows)."""
-    from ..io import read_csv
     p = Path(path)
     if not p.is_file():
         raise InputError("spreading table", str(path), "file not found")
@@ -141,9 +144,8 @@ def check_rows(rows: Iterable[Mapping]) -> list[dict]:
 
 
 def student_t_975(dof: int) -> float:
-    """Two-sided 95 % Student t quantile t_{0.975, dof}."""
-    from scipy.stats import t
-    return float(t.ppf(0.975, dof))
+    """Two-sided 95 % Student t quantile t_{0.975, dof} (scipy.stats.t.ppf's own function)."""
+    return float(stdtrit(dof, 0.975))
 
 
 def aggregate_seeds(rows: Iterable[Mapping], metrics: Iterable[str] | None = None) -> list[dict]:
@@ -184,7 +186,6 @@ def _material_defaults(material, material_model):
     m = material_model
     if m is None:
         try:
-            from ..materials import load_material
             m = load_material(material)
         except InputError:
             m = None
@@ -331,7 +332,6 @@ def _plt():
 
 
 def _save(fig, path):
-    from ..io import atomic_path
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
     _plt().close(fig)
@@ -436,9 +436,8 @@ def write_window_report(rows: Iterable[Mapping], out_dir, criteria=None, *, spee
     spreading_window.json is the window dict for a one-material table, else
     {"windows": {material: window}}.  Returns {name: path}.
     """
-    from ..io import inside, out_dir as _out_dir, write_json
     rows = check_rows(rows)
-    root = _out_dir(out_dir)
+    root = make_out_dir(out_dir)
     mats = sorted({r["material"] for r in rows})
     models = dict(material_models or {})
     windows = {m: spreading_window(rows, criteria, material=m, speed_m_s=speed_m_s,

@@ -11,13 +11,22 @@ self-contained report.html.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Literal, Optional
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .. import __version__
+from ..coupling.mapping import sinter_on_layer
 from ..errors import InputError, from_validation
-from ..io import read_toml
+from ..io import inside, read_csv, read_json, read_toml, write_json
+from ..io import out_dir as make_out_dir
+from ..materials import load_material
+from ..sintering.calibration import apply_calibration
+from ..sintering.track import SinterSettings, run_sinter
+from ..spreading.study import run_spreading_study
+from .report import write_report
 
 
 class SpreadingSection(BaseModel):
@@ -77,14 +86,8 @@ class StudyCase(BaseModel):
 def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "local",
               workers: int | None = None, progress: bool = True) -> dict:
     """Run both stages and write study.json + report.html into out_dir."""
-    from ..sintering.calibration import apply_calibration
-    from ..io import inside, out_dir as _out, read_json, write_json
-    from ..materials import load_material
-    from ..sintering.track import SinterSettings
-    from ..spreading.study import run_spreading_study
-
     t0 = time.perf_counter()
-    root = _out(out_dir)
+    root = make_out_dir(out_dir)
     mat = load_material(case.material)
     sp = case.spreading
     stage1 = run_spreading_study(case.material, design=sp.design, seeds=sp.seeds, speeds_m_s=sp.speeds_m_s,
@@ -133,7 +136,6 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
         "notes": notes,
         "wall_s": time.perf_counter() - t0,
     }
-    from .report import write_report
     study["files"] = {"report_html": str(write_report(study, inside(root, "report.html")))}
     study["files"]["study_json"] = str(write_json(inside(root, "study.json"), study))
     return study
@@ -170,21 +172,22 @@ def pick_layers(rows: list[dict], window: dict, poor: tuple[float, float] | None
 
 def _track_spread(rows: list[dict]) -> dict:
     """Means over the sweep of the along-track spread of the melt pool."""
-    import numpy as np
     keys = ("depth_sd_mm", "width_sd_mm", "lack_of_fusion_fraction", "over_sintering_fraction")
     return {f"mean_{k}": float(np.mean([float(r[k]) for r in rows])) for k in keys if rows and k in rows[0]}
 
 
 def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_state, smoothing_m) -> dict:
-    """One sintering sweep: {window, rows, wall_s, files}, or {error, rows} when no window exists."""
-    from pathlib import Path
+    """One sintering sweep: {window, rows, wall_s, files}, or {error, rows} when no window exists.
 
-    from ..io import read_csv
-    from ..sintering.track import run_sinter
+    layer_state: a spread layer's particle state, mapped onto every track's mesh; None: the
+    homogeneous bed."""
+    run = dict(points=case.sintering.points, settings=settings, out_dir=out_dir,
+               machine=case.machine.model_dump(), scheduler=None, progress=progress)
     try:
-        res = run_sinter(mat, points=case.sintering.points, settings=settings, out_dir=out_dir,
-                         machine=case.machine.model_dump(), scheduler=None, progress=progress,
-                         layer_state=layer_state, smoothing_m=smoothing_m)
+        if layer_state is None:
+            res = run_sinter(mat, **run)
+        else:
+            res = sinter_on_layer(mat, layer_state, smoothing_m=smoothing_m, **run)
         return {"window": res["window"], "rows": res["rows"], "wall_s": res["wall_s"],
                 "files": {k: str(v) for k, v in res["files"].items()}}
     except InputError as exc:   # no window on this bed: keep its melt pools, say why
@@ -194,10 +197,6 @@ def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_s
 
 def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes) -> dict:
     """Sinter sweeps on the mapped spread layers (optimal and poor), each with its own window."""
-    from pathlib import Path
-
-    from ..io import inside
-    from ..sintering.track import SinterSettings
     out = {}
     sm = None if case.sintering.smoothing_mm is None else case.sintering.smoothing_mm * 1e-3
     for name, r in pick_layers(rows, win1, case.sintering.poor_layer).items():

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from ...io import read_json
+from ...materials import load_material
+from ...sintering.calibration import apply_calibration
+from ...sintering.track import SinterSettings
+
 
 def add_material(p, default="peek"):
     p.add_argument("--material", default=default,
@@ -29,10 +34,6 @@ def add_sinter_options(p):
 
 def sinter_inputs(args):
     """(material, settings, machine) from the shared sinter options."""
-    from ...sintering.calibration import apply_calibration
-    from ...io import read_json
-    from ...materials import load_material
-    from ...sintering.track import SinterSettings
     mat = load_material(args.material)
     if args.calibration:
         mat = apply_calibration(mat, read_json(args.calibration, "--calibration"))

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from ...io import inside, out_dir, write_json
+from ...sintering.calibration import calibrate, read_reference
+from ...sintering.track import SinterSettings
 from ._common import add_material
 
 NAME = "calibrate"
@@ -20,9 +23,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ...sintering.calibration import calibrate, read_reference
-    from ...io import inside, out_dir, write_json
-    from ...sintering.track import SinterSettings
     ref = read_reference(args.reference)
     s = SinterSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh)
     cal = calibrate(ref, args.material, fit_absorptivity=args.fit_absorptivity, settings=s)

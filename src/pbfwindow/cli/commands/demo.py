@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+from importlib import resources
+
+from ...sintering.track import run_sinter
+from ...study.study import StudyCase, run_study
+from ._common import print_window
+from .study import print_study
+
 NAME = "demo"
 HELP = ("run a small real PEEK study (reduced DEM bed -> optimal layer -> laser window, "
         "a few minutes on 2 cores) and print where the report is")
@@ -18,23 +25,16 @@ def add_arguments(p):
 
 def demo_case():
     """The packaged demo study case (pbfwindow/cases/demo.toml)."""
-    from importlib import resources
-
-    from ...study.study import StudyCase
     return StudyCase.from_toml(resources.files("pbfwindow.cases") / "demo.toml")
 
 
 def run(args) -> int:
-    from ._common import print_window
     if args.sintering_only:
-        from ...sintering.track import run_sinter
         print("PEEK, layer 0.13 mm, preheat 330 C, 10 (P, v) tracks on the reference mesh")
         res = run_sinter("peek", out_dir=args.out, progress=not args.quiet)
         print(f"{len(res['rows'])} tracks in {res['wall_s']:.1f} s")
         print_window(res["window"], res["files"])
         return 0
-    from ...study.study import run_study
-    from .study import print_study
     case = demo_case()
     sp = case.spreading
     print(f"PEEK demo study: spreading t = {sp.thicknesses_mm} mm at 0.2 m/s on a "

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
+
+from ...errors import require_positive
+from ...particles import ParticleState
+from ...spreading.layer import analyze_layer
+
 NAME = "layer"
 HELP = "analyse a spread layer (density of the 3x3 sub-regions, surface, pictures)"
 DESCRIPTION = ("Analyse a finished particle state (npz written by the DEM engine): density mean "
@@ -11,7 +17,6 @@ ORDER = 30
 
 
 def _grid(text):
-    import argparse
     try:
         nx, ny = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -35,10 +40,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ...errors import require_positive
-    from ...spreading.layer import analyze_layer, write_layer_report
-    from ...particles import ParticleState
-
     step = None if args.height_step_um is None else require_positive("--height-step-um", args.height_step_um) * 1e-6
     state = ParticleState.load(args.state, require_complete=True)
     q = analyze_layer(state, args.material, grid=args.grid, height_map_step_m=step,
@@ -46,6 +47,7 @@ def run(args) -> int:
     rx = None if args.roller_x_mm is None else args.roller_x_mm * 1e-3
     rr = None if args.roller_diameter_mm is None else require_positive("--roller-diameter-mm",
                                                                        args.roller_diameter_mm) * 0.5e-3
+    from ...spreading.layer.report import write_layer_report   # matplotlib: imported when pictures are drawn
     files = write_layer_report(state, q, args.out, roller_x_m=rx, roller_radius_m=rr)
     d = q.to_dict()
     s = d["surface"]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from ...materials import list_materials, load_material
+
 NAME = "materials"
 HELP = "list built-in materials, or print one as JSON"
 ORDER = 90
@@ -14,7 +16,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ...materials import list_materials, load_material
     if args.material is None:
         for key in list_materials():
             m = load_material(key)

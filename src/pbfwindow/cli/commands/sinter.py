@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ...coupling.mapping import sinter_on_layer
+from ...sintering.track import read_points, run_sinter
 from ._common import add_material, add_sinter_options, print_window, sinter_inputs
 
 NAME = "sinter"
@@ -27,13 +29,15 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ...sintering.track import read_points, run_sinter
     mat, s, machine = sinter_inputs(args)
     points = read_points(args.points) if args.points else None
-    res = run_sinter(mat, points=points, settings=s, out_dir=args.out, machine=machine,
-                     scheduler=args.scheduler, vtu=args.vtu, progress=not args.quiet,
-                     mechanics=args.mechanics, layer_state=args.layer,
-                     smoothing_m=None if args.smoothing_mm is None else args.smoothing_mm * 1e-3)
+    run = dict(points=points, settings=s, out_dir=args.out, machine=machine, scheduler=args.scheduler,
+               vtu=args.vtu, progress=not args.quiet, mechanics=args.mechanics)
+    if args.layer:
+        res = sinter_on_layer(mat, args.layer, smoothing_m=None if args.smoothing_mm is None
+                              else args.smoothing_mm * 1e-3, **run)
+    else:
+        res = run_sinter(mat, **run)
     print(f"{len(res['rows'])} tracks in {res['wall_s']:.1f} s"
           + (f" on the mapped layer {args.layer}" if args.layer else ""))
     print_window(res["window"], res["files"])

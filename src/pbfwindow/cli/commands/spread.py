@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from ...spreading.dem import spread
+from ...spreading.dem.case import SpreadCase
+from ...spreading.lammps.spread import spread_lammps
+
 NAME = "spread"
 HELP = "spread one powder layer with the DEM engine (factory, settle, spread, settle)"
 ORDER = 10
@@ -61,7 +65,6 @@ def add_arguments(p):
 
 
 def case_from_args(args):
-    from ...spreading.dem.case import SpreadCase
     kw = {}
     for flag, (fieldname, f) in _FLAGS.items():
         v = getattr(args, flag, None)
@@ -73,10 +76,8 @@ def case_from_args(args):
 
 
 def run(args) -> int:
-    from ...spreading.dem import spread
     case = case_from_args(args)
     if args.engine == "lammps":
-        from ...spreading.lammps.spread import spread_lammps
         res = spread_lammps(case, args.out, ranks=args.ranks,
                             launcher=args.launcher,
                             executable=args.lammps, write_only=args.write_only,

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from ...io import read_toml
+from ...spreading.study import run_spreading_study
+
 NAME = "spreading-study"
 HELP = "run the spreading design (METHOD 2.2) and derive the spreading window and optimal thickness"
 ORDER = 15
@@ -26,7 +29,6 @@ def add_arguments(p):
 
 
 def case_overrides(args) -> dict:
-    from ...io import read_toml
     case = read_toml(args.case, "--case") if args.case else {}
     if args.particles is not None:
         case["particles"] = args.particles
@@ -38,7 +40,6 @@ def case_overrides(args) -> dict:
 
 
 def run(args) -> int:
-    from ...spreading.study import run_spreading_study
     sched = None if args.scheduler == "none" else args.scheduler
     res = run_spreading_study(args.material, design=args.design, seeds=args.seeds, speeds_m_s=args.speeds_m_s,
                               thicknesses_mm=args.thicknesses_mm, case=case_overrides(args), out_dir=args.out,

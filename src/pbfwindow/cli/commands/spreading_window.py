@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from ...io import read_json, read_toml
+from ...materials import load_material
+from ...spreading.window import read_spreading_table, write_window_report
+
 NAME = "spreading-window"
 HELP = ("derive the spreading window and optimal thickness from spreading.csv tables (e.g. PEEK and "
         "the blends side by side) without rerunning DEM")
@@ -16,9 +20,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ...io import read_toml
-    from ...materials import load_material
-    from ...spreading.window import read_spreading_table, write_window_report
     rows = [r for t in args.tables for r in read_spreading_table(t)]
     criteria = read_toml(args.criteria, "--criteria") if args.criteria else None
     models = {}
@@ -28,7 +29,6 @@ def run(args) -> int:
         except Exception:    # a table of a user material: D50 and tap density from --criteria
             pass
     files = write_window_report(rows, args.out, criteria, speed_m_s=args.speed_m_s, material_models=models)
-    from ...io import read_json
     data = read_json(files["json"])
     for m, w in (data.get("windows") or {data["material"]: data}).items():
         if w.get("optimal_thickness_mm") is not None:

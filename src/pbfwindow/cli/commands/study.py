@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from ...study.study import StudyCase, run_study
+from ._common import print_window
+
 NAME = "study"
 HELP = "run the whole method from a TOML case and write report.html + study.json"
 ORDER = 10
@@ -25,7 +28,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ...study.study import StudyCase, run_study
     case = StudyCase.from_toml(args.case) if args.case else StudyCase()
     sp = case.spreading
     lmp = dict(sp.lammps, **{k: v for k, v in (("ranks", args.ranks), ("launcher", args.launcher),
@@ -41,7 +43,6 @@ def run(args) -> int:
 
 
 def print_study(study):
-    from ._common import print_window
     print(f"optimal layer thickness {study['layer_thickness_mm']} mm, packing fraction "
           f"{study['packing_fraction']}")
     for name, s2 in study["sintering"].items():

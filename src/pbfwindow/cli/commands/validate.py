@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from ...io import inside, out_dir, write_json
+from ...sintering.validate import format_table, validate_specimens
+
 NAME = "validate"
 HELP = "check printed specimens (density, strength) against a window.json"
 DESCRIPTION = ("Reads a specimens CSV (point, power_W, speed_mm_s, hatch_mm, density_g_cm3_*, "
@@ -23,13 +26,11 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from ...io import inside, out_dir, write_json
-    from ...sintering.validate import format_table, validate_specimens
     result = validate_specimens(args.specimens, args.window, material=args.material)
     root = out_dir(args.out)
     print(format_table(result))
     if not args.no_plot:
-        from ...sintering.plots import plot_validation
+        from ...sintering.plots import plot_validation   # matplotlib: imported when the plot is drawn
         png = plot_validation(result, inside(root, "validation.png"))
         print(f"plot: {png}")
     js = write_json(inside(root, "validation.json"), result)

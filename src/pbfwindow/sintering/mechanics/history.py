@@ -1,4 +1,8 @@
-"""Sequential coupling: thermal result of a track -> stress history -> residual stress after cooling.
+"""The stress history of a thermal run: thermal result of a track -> residual stress after cooling.
+
+(The thermal runs that feed it, and the stress of a window's operating points, are
+driven from pbfwindow.sintering.track: thermal_for_mechanics, run_mechanics_for_track,
+mechanics_for_window.)
 
 Which elements bear stress at a step (the soft-element / element-birth scheme):
 an element is consolidated when all its nodes melted through (phi = 1; the
@@ -164,82 +168,3 @@ def mechanics_from_thermal(res: ThermalResult, material: Material | str,
                     f"history is truncated there (the thermal run stops when no node still heats up)")
     sums[-1]["born_in_cooled_step"] = n_late
     return TrackMechanics(states, sums, s, props, mesh, time.perf_counter() - t0, warn)
-
-
-def thermal_for_mechanics(material: Material, power_W: float, speed_mm_s: float, sinter_settings=None,
-                          mech: MechanicsSettings | None = None) -> ThermalResult:
-    """The thermal run of `sinter.simulate_track` with the snapshots the stress history needs.
-
-    The run goes on through the cooling snapshots (the thermal solver keeps stepping
-    until the last requested snapshot), so material that solidifies late is born in
-    its own step.
-    """
-    from ...errors import require_positive
-    from ..track import SinterSettings, simulate_track
-
-    s = sinter_settings or SinterSettings()
-    m = mech or MechanicsSettings()
-    t_scan = s.track_length_m / (require_positive("speed_mm_s", speed_mm_s) * 1e-3)
-    snaps = tuple(f * t_scan for f in m.snapshot_fractions) + tuple(t_scan + 1e-3 * c for c in m.cooling_ms)
-    dwell = max([s.dwell_s] + [1e-3 * c for c in m.cooling_ms])
-    _, res = simulate_track(material, power_W, speed_mm_s, s, snapshot_times_s=snaps, dwell_s=dwell)
-    return res
-
-
-def run_mechanics_for_track(material: Material | str, power_W: float, speed_mm_s: float,
-                            sinter_settings=None, mech: MechanicsSettings | None = None, *,
-                            out_dir=None, name: str | None = None, thermal: ThermalResult | None = None,
-                            vtu: bool = True, vtu_all_steps: bool = False) -> dict:
-    """`pbfwindow sinter --mechanics` for one track: thermal run, stress history, outputs.
-
-    Returns {"summary": end-of-cooling summary, "report": full report, "files": {...}}.
-    With out_dir, writes <name>.json (report) and, if vtu, <name>.vtu (end of cooling)
-    atomically (vtu_all_steps: also <name>_step<NN>.vtu for every step of the history);
-    name defaults to mechanics_P{P}W_v{v}mm_s.  Input is checked before anything is written.
-    """
-    from ...errors import require_positive
-    from ...io import inside, write_json
-    from ...io import out_dir as _out
-    from .vtk import write_vtu
-
-    material = load_material(material) if isinstance(material, str) else material
-    P = require_positive("power_W", power_W)
-    v = require_positive("speed_mm_s", speed_mm_s)
-    m = mech or MechanicsSettings()
-    props = ElasticProperties.from_material(material)   # fail early on bad material data
-    root = _out(out_dir) if out_dir is not None else None
-    res = thermal if thermal is not None else thermal_for_mechanics(material, P, v, sinter_settings, m)
-    tm = mechanics_from_thermal(res, material, m, props=props)
-    rep = tm.report()
-    rep.update({"material": material.key, "power_W": P, "speed_mm_s": v,
-                "energy_density_J_mm2": P / (2e3 * res.beam.spot_radius_m * v),
-                "thermal_wall_s": res.wall_s})
-    files = {}
-    if root is not None:
-        stem = name or f"mechanics_P{P:g}W_v{v:g}mm_s"
-        if vtu:
-            files["vtu"] = write_vtu(tm.mesh, tm.final, inside(root, stem + ".vtu"), props)
-            if vtu_all_steps:
-                files["vtu_steps"] = [write_vtu(tm.mesh, st, inside(root, f"{stem}_step{i:02d}.vtu"), props)
-                                      for i, st in enumerate(tm.states)]
-        files["json"] = write_json(inside(root, stem + ".json"), rep)
-    return {"summary": rep["after_cooling"], "report": rep, "files": files, "mechanics": tm}
-
-
-def mechanics_for_window(material: Material | str, window: dict, sinter_settings=None,
-                         mech: MechanicsSettings | None = None, *, out_dir=None, vtu: bool = True) -> dict:
-    """Run `run_mechanics_for_track` at the window's contour and interior operating points.
-
-    Returns {"contour": summary, "interior": summary} (a point without power_W /
-    speed_mm_s, e.g. outside the machine limits, is skipped); with out_dir writes
-    <out_dir>/contour.{json,vtu} and interior.{json,vtu}.
-    """
-    out = {}
-    for key in ("contour", "interior"):
-        pt = window.get(key) or {}
-        if "power_W" not in pt or "speed_mm_s" not in pt:
-            continue
-        r = run_mechanics_for_track(material, pt["power_W"], pt["speed_mm_s"], sinter_settings, mech,
-                                    out_dir=out_dir, name=key, vtu=vtu)
-        out[key] = r["summary"]
-    return out

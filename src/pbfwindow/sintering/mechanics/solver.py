@@ -28,6 +28,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import pyamg
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -132,8 +133,6 @@ class ElasticSystem:
         return time.perf_counter() - t0
 
     def solve(self, rhs: np.ndarray, assembly_s: float = 0.0) -> tuple[np.ndarray, LinearSolveInfo]:
-        import pyamg
-
         b = np.array(rhs, dtype=float)
         b[self.fixed] = 0.0
         bnorm = float(np.linalg.norm(b))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ...errors import InputError
@@ -277,7 +278,6 @@ class Dem:
 
     def run(self, steps: int, callback=None):
         """Advance `steps` time steps (callback(self) after each chunk)."""
-        import numba
         nt = numba.get_num_threads()
         if np.count_nonzero(self.bfixed[self.sbody] == 0) < self.parallel_min_spheres:
             numba.set_num_threads(1)

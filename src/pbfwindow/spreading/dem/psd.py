@@ -22,9 +22,25 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.stats import norm
+from scipy.special import ndtr, ndtri
 
 from ...errors import InputError
+
+
+class norm:  # noqa: N801
+    """The four functions of scipy.stats.norm that the PSD uses, as scipy.stats computes them
+    (its _norm_cdf/_sf/_ppf/_isf), without importing scipy.stats (seconds at start-up)."""
+
+    cdf = staticmethod(ndtr)
+    ppf = staticmethod(ndtri)
+
+    @staticmethod
+    def sf(x):
+        return ndtr(-x)
+
+    @staticmethod
+    def isf(q):
+        return -ndtri(q)
 
 
 def _mass(a, b, c, s):

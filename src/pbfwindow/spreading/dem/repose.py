@@ -15,7 +15,7 @@ import numpy as np
 
 from ...errors import InputError
 from .engine import Dem, Walls
-from .factory import deposit
+from .factory import _deposit, deposit
 from .params import load_dem, pair_table, rayleigh_time_step
 from .psd import fit_psd
 
@@ -104,7 +104,6 @@ def angle_of_repose(material: str = "peek", *, particles: int = 600, seed: int =
     rng2 = np.random.default_rng(seed + 1)
     tri = rng2.triangular(-half_base_m, 0.0, half_base_m, size=(particles, 1, 2))
     tri[:, :, 1] = rng2.uniform(0, width_m, (particles, 1))
-    from .factory import _deposit
     out = np.zeros((particles, 3))
     _deposit(np.ascontiguousarray(bpos), np.ascontiguousarray(0.5 * db),
              np.zeros((particles, 3)), 0.5 * d, np.arange(particles + 1, dtype=np.int64), tri,

@@ -19,10 +19,13 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
+from tqdm import tqdm
 
 from ...errors import InputError
 from ...io import atomic_path, inside, load_npz, out_dir as make_out_dir, save_npz, write_json, write_text
+from ...materials import load_material
 from ...particles import ParticleState
 from .case import SpreadCase
 from .engine import Dem, Walls
@@ -68,7 +71,6 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
     psds = _species_psds(case, dem)
     sph = [k for k, s in enumerate(dem.species) if s.shape == "sphere"]
     if case.dose_factor is not None:
-        from ...materials import load_material
         total = case.dosed_mass_kg(load_material(case.material).powder.tap_density_kg_m3)
     elif case.powder_mass_kg is not None:
         total = case.powder_mass_kg
@@ -411,7 +413,6 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
 
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=stop_at, initial=eng.steps, unit="step", dynamic_ncols=True,
                    desc="spread", mininterval=1.0)
 
@@ -474,7 +475,6 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
     spread_steps = max(0, min(eng.steps, n_settle + n_spread) - n_settle)
     nmov_sph = int(np.count_nonzero(eng.bfixed[eng.sbody] == 0))
     try:
-        import numba
         threads = numba.get_num_threads()
     except Exception:  # pragma: no cover
         threads = 1

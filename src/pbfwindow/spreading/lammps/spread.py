@@ -16,7 +16,11 @@ from pathlib import Path
 
 from ...errors import InputError
 from ...io import inside, out_dir as make_out_dir, write_json
+from ...materials import load_material
 from ...particles import ParticleState
+from ..dem.spread import prepare_pile
+from .deck import write_deck
+from .run import run_spreading
 
 
 def spreading_steps(case, time_step_s: float) -> int:
@@ -32,10 +36,6 @@ def spread_lammps(case, out_dir, *, ranks: int = 1, launcher=None, executable=No
     Returns {"out_dir", "deck_dir", "layer" (ParticleState or None), "summary"}; writes
     layer.npz and summary.json like the built-in engine (complete layers only).
     """
-    from ..dem.spread import prepare_pile
-    from ...materials import load_material
-    from .deck import write_deck
-    from .run import run_spreading
     if int(ranks) < 1:
         raise InputError("--ranks", ranks, "must be >= 1")
     out = make_out_dir(out_dir)

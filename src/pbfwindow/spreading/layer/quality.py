@@ -48,8 +48,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from ...errors import InputError
+from ...materials import Material, load_material
 from ...particles import ParticleState
 from .geometry import height_map, region_masses
 
@@ -184,7 +186,6 @@ class LayerQuality:
 
 def _resolve_material(material, state):
     """(Material or None, warning or None): the argument, else the state's meta 'material'."""
-    from ...materials import Material, load_material
     if material is None:
         key = (state.meta or {}).get("material")
         if not key:
@@ -235,7 +236,6 @@ def bare_patches(bare, step_m: float, diameter_m: float, periodic_y: bool) -> np
     any random packing has, are not a defect; a hole where a median particle would
     fit is.  y wraps when the bed is periodic; x edges are extended.
     """
-    from scipy import ndimage
     rr = int(round(0.5 * diameter_m / step_m))
     if rr < 1:
         return np.asarray(bare, bool).copy()
