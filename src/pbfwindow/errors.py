@@ -45,9 +45,14 @@ def require_range(field: str, value: float, lo: float, hi: float,
     return v
 
 
-def from_validation(exc, prefix: str = "") -> InputError:
-    """The first error of a pydantic ValidationError as an InputError (field, value, message)."""
+def from_validation(exc, prefix: str = "", *, whole: str | None = None) -> InputError:
+    """The first error of a pydantic ValidationError as an InputError (field, value, message).
+
+    The field is `prefix` followed by the error's dotted location ("study case " +
+    "spreading.seeds", "criteria." + "d50_um"); an error about the whole input (no
+    location) is named `whole`, else the prefix itself, else "input".
+    """
     err = exc.errors()[0]
     loc = ".".join(str(p) for p in err["loc"])
-    field = f"{prefix} {loc}".strip() if prefix else (loc or "input")
+    field = prefix + loc if loc else (whole or prefix.strip() or "input")
     return InputError(field, err.get("input"), err["msg"])

@@ -89,10 +89,16 @@ def write_json(path, data) -> Path:
     return write_text(path, json.dumps(_jsonable(data), indent=2) + "\n")
 
 
-def read_json(path, what: str = "JSON file") -> dict:
+def existing_file(path, what: str) -> Path:
+    """The path of a file that must exist; a missing one is an InputError naming `what`."""
     p = Path(path)
     if not p.is_file():
         raise InputError(what, str(path), "file not found")
+    return p
+
+
+def read_json(path, what: str = "JSON file") -> dict:
+    p = existing_file(path, what)
     try:
         return json.loads(p.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -119,9 +125,7 @@ def read_csv(path, required: Sequence[str], what: str = "CSV file") -> list[dict
 
     Numeric-looking cells are returned as float; others as str.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(what, str(path), "file not found")
+    p = existing_file(path, what)
     try:
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError:
@@ -157,9 +161,7 @@ def read_csv(path, required: Sequence[str], what: str = "CSV file") -> list[dict
 
 def read_toml(path, what: str = "TOML file") -> dict:
     """A TOML file as a dict; a missing or malformed file is an InputError."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(what, str(path), "file not found")
+    p = existing_file(path, what)
     try:
         return tomllib.loads(p.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -174,9 +176,7 @@ def save_npz(path, **arrays) -> Path:
 
 
 def load_npz(path, what: str = "state file") -> dict:
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(what, str(path), "file not found")
+    p = existing_file(path, what)
     try:
         with np.load(p, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}

@@ -13,12 +13,10 @@ from pbfwindow.errors import InputError
 from pbfwindow.io import write_json
 from pbfwindow.sintering.window import (
     derive_window,
-    energy_density_J_mm2,
     fit_inverse,
     fit_melt_pools,
     fit_value,
     load_window,
-    operating_point,
     read_melt_pools,
     window_from_melt_pools,
 )
@@ -65,23 +63,6 @@ def analytic(d=(0.1, 0.6), w=(0.25, 1.6), T_lin=(12000.0, 350.0), t=T):
 
 def rel(a, b):
     return abs(a - b) / abs(b)
-
-
-# ----------------------------------------------------------------------------- E_P
-
-def test_energy_density_is_P_over_phi_v():
-    assert energy_density_J_mm2(19.0, 2000.0) == pytest.approx(19.0 / 1200.0, rel=1e-15)
-    assert energy_density_J_mm2(10.0, 1000.0, spot_diameter_mm=0.5) == pytest.approx(0.02, rel=1e-15)
-    e = energy_density_J_mm2(np.array([12.0, 20.0]), np.array([3000.0, 3000.0]))
-    np.testing.assert_allclose(e, [12 / 1800, 20 / 1800], rtol=1e-15)
-
-
-@pytest.mark.parametrize("kw", [{"power_W": 0.0, "speed_mm_s": 1000.0}, {"power_W": 10.0, "speed_mm_s": -1.0},
-                                {"power_W": 10.0, "speed_mm_s": 1000.0, "spot_diameter_mm": 0.0},
-                                {"power_W": float("nan"), "speed_mm_s": 1000.0}])
-def test_energy_density_rejects_non_positive(kw):
-    with pytest.raises(InputError):
-        energy_density_J_mm2(**kw)
 
 
 # ----------------------------------------------------------------------------- fits
@@ -281,22 +262,6 @@ def test_missing_fit_is_an_error():
 
 
 # ----------------------------------------------------------------------------- machine limits
-
-def test_operating_point_is_fastest_speed_within_limits():
-    e = 0.015                                           # P = 0.009 W*s/mm * v
-    op = operating_point(e, power_max_W=30.0, speed_max_mm_s=5000.0)
-    assert op["limited_by"] == "power_max_W"
-    assert op["speed_mm_s"] == pytest.approx(30.0 / (e * PHI), rel=1e-14)
-    assert op["power_W"] == pytest.approx(30.0, rel=1e-14)
-    op = operating_point(e, power_max_W=100.0, speed_max_mm_s=5000.0)
-    assert op["limited_by"] == "speed_max_mm_s"
-    assert op["speed_mm_s"] == 5000.0 and op["power_W"] == pytest.approx(45.0, rel=1e-14)
-    assert operating_point(e) is None
-    with pytest.raises(InputError, match="out of reach"):
-        operating_point(e, power_max_W=30.0, speed_min_mm_s=4000.0)
-    with pytest.raises(InputError, match="out of reach"):
-        operating_point(e, power_min_W=50.0, speed_max_mm_s=5000.0)
-
 
 def test_window_reports_operating_points():
     fits = fit_melt_pools(synthetic_rows())

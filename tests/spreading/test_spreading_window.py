@@ -6,8 +6,9 @@ import math
 import pytest
 
 from pbfwindow.errors import InputError
+from pbfwindow.spreading.plots import write_window_report
 from pbfwindow.spreading.window import (WindowCriteria, aggregate_seeds, read_spreading_table,
-                                        spreading_window, write_window_report)
+                                        spreading_window)
 
 THICK = (0.10, 0.11, 0.12, 0.13, 0.14, 0.15)
 SPEEDS = (0.1, 0.3, 0.4, 0.5)

@@ -30,7 +30,17 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import InputError
+from .laser import energy_density_J_mm2
 from .thermal.solver import ThermalResult
+
+#: The columns of a melt-pool table that the laser window fits (METHOD 4); a table read
+#: from a file may leave energy_density_J_mm2 (computed from P, v) and haz_mm empty.
+MELT_POOL_COLUMNS = ("power_W", "speed_mm_s", "energy_density_J_mm2", "width_mm", "depth_mm",
+                     "peak_temperature_C", "haz_mm")
+#: melt_pools.csv: those, the pool's variation along the track and the track's cost.
+MELT_POOLS_CSV_COLUMNS = MELT_POOL_COLUMNS + (
+    "length_mm", "depth_sd_mm", "width_sd_mm", "depth_min_mm", "depth_max_mm", "width_min_mm",
+    "width_max_mm", "lack_of_fusion_fraction", "over_sintering_fraction", "nodes", "time_steps", "wall_s")
 
 
 def _run_extent(coord: np.ndarray, f: np.ndarray, level: float, centre: int):
@@ -152,3 +162,17 @@ def melt_pool_metrics(res: ThermalResult, *, segment: int = 0, melt_C: float | N
                     length_truncated=trunc, depth_truncated=bool(D.max() >= z[-1] - 1e-12),
                     width_truncated=bool(W.max() >= y[-1] - y[0] - 1e-12),
                     lack_of_fusion_fraction=lof, over_sintering_fraction=ovs)
+
+
+def melt_pool_row(power_W, speed_mm_s, mp: MeltPool, spot_diameter_mm: float) -> dict:
+    """The melt-pool table row of one track (units of the table: mm, W, mm/s, J/mm^2)."""
+    return {"power_W": float(power_W), "speed_mm_s": float(speed_mm_s),
+            "energy_density_J_mm2": energy_density_J_mm2(power_W, speed_mm_s, spot_diameter_mm),
+            "width_mm": mp.width_m * 1e3, "depth_mm": mp.depth_m * 1e3,
+            "peak_temperature_C": mp.peak_temperature_C, "haz_mm": mp.haz_m * 1e3,
+            "length_mm": mp.length_m * 1e3, "depth_sd_mm": mp.depth_sd_m * 1e3,
+            "width_sd_mm": mp.width_sd_m * 1e3,
+            "depth_min_mm": mp.depth_min_m * 1e3, "depth_max_mm": mp.depth_max_m * 1e3,
+            "width_min_mm": mp.width_min_m * 1e3, "width_max_mm": mp.width_max_m * 1e3,
+            "lack_of_fusion_fraction": mp.lack_of_fusion_fraction,
+            "over_sintering_fraction": mp.over_sintering_fraction}

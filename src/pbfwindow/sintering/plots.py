@@ -1,7 +1,6 @@
-"""Plots of the sintering window: the (scan speed, power) plane and the melt-pool fits.
+"""Plots of the laser window: the (scan speed, power) plane, the melt-pool fits, validation.
 
-Drawn on a bare matplotlib Figure with the Agg canvas (no pyplot, so importing
-this module never changes the caller's backend) and written atomically.
+Drawn on bare matplotlib Figures and written by pbfwindow.plotting.save_png.
 """
 
 from __future__ import annotations
@@ -10,15 +9,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
-from ..errors import InputError
-from ..io import atomic_path, inside, write_json
+from ..io import inside, write_json
 from ..io import out_dir as make_out_dir
+from ..plotting import Figure, save_png
+from .laser import SPOT_DIAMETER_MM
 from .window import (
     FIT_FORMS,
-    SPOT_DIAMETER_MM,
     check_window,
     fit_value,
     melt_pool_arrays,
@@ -31,16 +28,6 @@ _LINE_STYLE = {
     "peak_temperature_min": ("T_max = melt end", "tab:orange", "--"),
     "peak_temperature_max": ("T_max = decomposition", "tab:red", "--"),
 }
-
-
-def _save(fig: Figure, path) -> Path:
-    path = Path(path)
-    if path.suffix.lower() != ".png":
-        raise InputError("plot path", str(path), "must end in .png")
-    FigureCanvasAgg(fig)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=130, bbox_inches="tight")
-    return path
 
 
 def _limits(window: Mapping, power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s) -> dict:
@@ -126,11 +113,19 @@ def plot_window(window: Mapping, path, *, power_min_W=None, power_max_W=None, sp
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path, dpi=130)
 
 
 _PANELS = (("width_mm", "melt width w (mm)"), ("depth_mm", "melt depth d (mm)"),
            ("peak_temperature_C", "peak temperature T_max (°C)"), ("haz_mm", "HAZ Δm (mm)"))
+
+
+def _energy_density_axes(ax, ylabel: str):
+    """The E_P x axis, the quantity's y label, the grid and the legend of a panel."""
+    ax.set_xlabel("energy density E_P (J/mm²)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
 
 
 def plot_fits(rows, fits: Mapping, path, *, layer_thickness_mm: float | None = None,
@@ -158,12 +153,9 @@ def plot_fits(rows, fits: Mapping, path, *, layer_thickness_mm: float | None = N
         if q == "peak_temperature_C" and ssr_C is not None:
             ax.axhspan(float(ssr_C[0]), float(ssr_C[1]), color="tab:green", alpha=0.12,
                        label=f"SSR {ssr_C[0]:g}-{ssr_C[1]:g} °C")
-        ax.set_xlabel("energy density E_P (J/mm²)")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        _energy_density_axes(ax, label)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path, dpi=130)
 
 
 def plot_validation(result: Mapping, path) -> Path:
@@ -186,12 +178,9 @@ def plot_validation(result: Mapping, path) -> Path:
                 ax.errorbar(e[m], y[m], yerr=np.nan_to_num(s[m]), fmt="o", color=col, capsize=3, label=lab)
         for p, xi, yi in zip(pts, e, y):
             ax.annotate(str(p["point"]), (xi, yi), textcoords="offset points", xytext=(5, 4), fontsize=8)
-        ax.set_xlabel("energy density E_P (J/mm²)")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        _energy_density_axes(ax, label)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path, dpi=130)
 
 
 def write_window_outputs(rows, window: Mapping, out_dir, *, plots: bool = True) -> dict[str, Path]:

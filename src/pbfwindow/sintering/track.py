@@ -26,13 +26,13 @@ from ..materials import Material, load_material
 from ..sweep import run_points
 from .mechanics.elastic import ElasticProperties
 from .mechanics.history import MechanicsSettings, mechanics_from_thermal
-from .melt_pool import MeltPool, melt_pool_metrics
+from . import laser
+from .laser import DEFAULT_MACHINE, energy_density_J_mm2
+from .melt_pool import MELT_POOLS_CSV_COLUMNS, MeltPool, melt_pool_metrics, melt_pool_row
 from .thermal import MESH_PRESETS, Beam, BedField, BedProperties, build_mesh, simulate, single_track
 from .thermal.mesh import Mesh
 from .thermal.solver import ThermalResult
 from .window import window_from_melt_pools
-
-SPOT_DIAMETER_M = 0.6e-3
 
 #: Default (P [W], v [mm/s]) points of the sweep (issue 2).
 DEFAULT_POINTS = [(8, 4000), (8, 3000), (12, 3000), (20, 4000), (16, 3000), (20, 3000),
@@ -61,7 +61,7 @@ def parse_mesh(spec) -> tuple[float, float, float]:
 class SinterSettings:
     layer_thickness_m: float = 0.13e-3
     mesh: tuple[float, float, float] = MESH_PRESETS["reference"]
-    spot_radius_m: float = 0.5 * SPOT_DIAMETER_M
+    spot_radius_m: float = laser.spot_radius_m(laser.SPOT_DIAMETER_MM)
     track_length_m: float = 2.4e-3
     porosity: float | None = None          # None: from the material's tap density
     preheat_C: float | None = None         # None: the material's preheat
@@ -79,6 +79,10 @@ class SinterSettings:
             raise InputError("porosity", self.porosity, "must lie in [0, 1)")
         if self.dwell_s < 0:
             raise InputError("dwell (s)", self.dwell_s, "must be >= 0")
+
+    @property
+    def spot_diameter_mm(self) -> float:
+        return laser.spot_diameter_mm(self.spot_radius_m)
 
     def to_dict(self):
         return asdict(self)
@@ -153,28 +157,6 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
     return melt_pool_metrics(res, outer_C=s.haz_outer_C, layer_thickness_m=s.layer_thickness_m), res
 
 
-def energy_density_J_mm2(power_W: float, speed_mm_s: float, spot_diameter_mm: float = 0.6) -> float:
-    """Areal energy density E_P = P / (Phi v) (METHOD 4)."""
-    return float(power_W) / (spot_diameter_mm * float(speed_mm_s))
-
-
-MELT_POOL_COLUMNS = ["power_W", "speed_mm_s", "energy_density_J_mm2", "width_mm", "depth_mm",
-                     "peak_temperature_C", "haz_mm"]
-
-
-def melt_pool_row(power_W, speed_mm_s, mp: MeltPool, spot_diameter_mm: float) -> dict:
-    return {"power_W": float(power_W), "speed_mm_s": float(speed_mm_s),
-            "energy_density_J_mm2": energy_density_J_mm2(power_W, speed_mm_s, spot_diameter_mm),
-            "width_mm": mp.width_m * 1e3, "depth_mm": mp.depth_m * 1e3,
-            "peak_temperature_C": mp.peak_temperature_C, "haz_mm": mp.haz_m * 1e3,
-            "length_mm": mp.length_m * 1e3, "depth_sd_mm": mp.depth_sd_m * 1e3,
-            "width_sd_mm": mp.width_sd_m * 1e3,
-            "depth_min_mm": mp.depth_min_m * 1e3, "depth_max_mm": mp.depth_max_m * 1e3,
-            "width_min_mm": mp.width_min_m * 1e3, "width_max_mm": mp.width_max_m * 1e3,
-            "lack_of_fusion_fraction": mp.lack_of_fusion_fraction,
-            "over_sintering_fraction": mp.over_sintering_fraction}
-
-
 def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:
     """Sweep task (plain data in, plain data out: runs in-process or on a Dask worker)."""
     material = Material.model_validate(task["material"])
@@ -183,7 +165,7 @@ def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:
     if task.get("vtu_path"):
         from .thermal.vtk import write_vtu   # meshio: imported when VTU files are asked for
         write_vtu(res, task["vtu_path"])
-    row = melt_pool_row(task["power_W"], task["speed_mm_s"], mp, 2e3 * s.spot_radius_m)
+    row = melt_pool_row(task["power_W"], task["speed_mm_s"], mp, s.spot_diameter_mm)
     row.update({"nodes": res.mesh.n_nodes, "time_steps": res.steps, "wall_s": res.wall_s,
                 "energy_imbalance": res.energy["relative_imbalance"]})
     return row
@@ -227,10 +209,6 @@ def sinter_sweep(material: Material | str, points=None, settings: SinterSettings
     return sorted(out.results, key=lambda r: r["energy_density_J_mm2"])
 
 
-#: Default machine limits (a 50 W CO2 polymer machine); set your own with the CLI flags.
-DEFAULT_MACHINE = {"power_min_W": 1.0, "power_max_W": 50.0, "speed_min_mm_s": 500.0, "speed_max_mm_s": 5000.0}
-
-
 def read_points(path) -> list[tuple[float, float]]:
     """A points CSV with columns power_W, speed_mm_s."""
     rows = read_csv(path, ["power_W", "speed_mm_s"], what="points file")
@@ -266,14 +244,11 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
                         scheduler=scheduler, progress=progress, vtu_dir=vtu_dir, bed=bed)
     files = {}  # the melt pools are kept even when no window can be derived from them
     if root is not None:
-        cols = MELT_POOL_COLUMNS + ["length_mm", "depth_sd_mm", "width_sd_mm", "depth_min_mm", "depth_max_mm",
-                                    "width_min_mm", "width_max_mm", "lack_of_fusion_fraction",
-                                    "over_sintering_fraction", "nodes", "time_steps", "wall_s"]
-        files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), cols,
-                                            [[r[c] for c in cols] for r in rows])
+        files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), MELT_POOLS_CSV_COLUMNS,
+                                            [[r[c] for c in MELT_POOLS_CSV_COLUMNS] for r in rows])
     # no interior point (d = 1.5 t beyond the SSR) still leaves a window and a contour: kept, flagged
     window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
-                                    spot_diameter_mm=2e3 * s.spot_radius_m, require_interior=False, **lim)
+                                    spot_diameter_mm=s.spot_diameter_mm, require_interior=False, **lim)
     window["optics"] = {"attenuation_per_m": material.optics.attenuation_per_m,
                         "absorptivity": material.optics.absorptivity,
                         "porosity": BedProperties.from_material(material, s.porosity).porosity}
@@ -333,7 +308,7 @@ def run_mechanics_for_track(material: Material | str, power_W: float, speed_mm_s
     tm = mechanics_from_thermal(res, material, m, props=props)
     rep = tm.report()
     rep.update({"material": material.key, "power_W": P, "speed_mm_s": v,
-                "energy_density_J_mm2": P / (2e3 * res.beam.spot_radius_m * v),
+                "energy_density_J_mm2": energy_density_J_mm2(P, v, laser.spot_diameter_mm(res.beam.spot_radius_m)),
                 "thermal_wall_s": res.wall_s})
     files = {}
     if root is not None:

@@ -19,7 +19,8 @@ import numpy as np
 from ..errors import InputError, require_positive
 from ..io import read_csv
 from ..materials import Material, load_material
-from .window import SPOT_DIAMETER_MM, check_window, fit_value, load_window
+from .laser import SPOT_DIAMETER_MM, energy_density_J_mm2
+from .window import check_window, fit_value, load_window
 
 SPECIMEN_COLUMNS = ("power_W", "speed_mm_s", "hatch_mm", "tensile_MPa_mean", "tensile_MPa_sd")
 DENSITY_PREFIX = "density_g_cm3_"
@@ -124,7 +125,7 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
                         f"evaluated with {mat.key!r}")
     points = []
     for s in read_specimens(specimens_csv):
-        e = s["power_W"] / (phi * s["speed_mm_s"])
+        e = energy_density_J_mm2(s["power_W"], s["speed_mm_s"], phi)
         pos = ("below" if e < e_min * (1 - _RTOL) else "above" if e > e_max * (1 + _RTOL) else "inside")
         rel = np.asarray(s["densities_g_cm3"]) / rho_solid
         p = {"point": s["point"], "power_W": s["power_W"], "speed_mm_s": s["speed_mm_s"],

@@ -32,8 +32,9 @@ import numpy as np
 from ..errors import InputError, require_positive
 from ..io import read_csv, read_json
 from ..materials import Material, load_material
+from .laser import SPOT_DIAMETER_MM, energy_density_J_mm2, machine_limits, operating_point
+from .melt_pool import MELT_POOL_COLUMNS
 
-SPOT_DIAMETER_MM = 0.6            # METHOD 3.2: Phi = 0.6 mm
 SSR_PEEK_C = (383.5, 588.07)      # METHOD 1.3: melt end .. decomposition onset of PEEK
 
 LOG, LINEAR = "log", "linear"
@@ -46,8 +47,6 @@ FIT_FORMS = {
     "haz_mm": LOG,
     "peak_temperature_C": LINEAR,
 }
-MELT_POOL_COLUMNS = ("power_W", "speed_mm_s", "energy_density_J_mm2", "width_mm",
-                     "depth_mm", "peak_temperature_C", "haz_mm")
 REQUIRED_FITS = ("width_mm", "depth_mm", "peak_temperature_C")
 
 # relative slack when comparing an energy density with the swept range (round-off only)
@@ -57,24 +56,6 @@ _E_CONSISTENCY_RTOL = 0.05
 
 
 # ----------------------------------------------------------------------------- basics
-
-def energy_density_J_mm2(power_W, speed_mm_s, spot_diameter_mm=SPOT_DIAMETER_MM):
-    """Areal energy density E_P = P / (Phi v) in J/mm^2 (METHOD 4); arrays broadcast."""
-    p = np.asarray(power_W, dtype=float)
-    v = np.asarray(speed_mm_s, dtype=float)
-    phi = require_positive("spot_diameter_mm", spot_diameter_mm)
-    if not np.all(np.isfinite(p)) or np.any(p <= 0):
-        raise InputError("power_W", _scalar(power_W), "must be a finite number > 0")
-    if not np.all(np.isfinite(v)) or np.any(v <= 0):
-        raise InputError("speed_mm_s", _scalar(speed_mm_s), "must be a finite number > 0")
-    e = p / (phi * v)
-    return float(e) if e.ndim == 0 else e
-
-
-def _scalar(x):
-    a = np.asarray(x)
-    return float(a) if a.ndim == 0 else a.tolist()
-
 
 def _x(form: str, e):
     """The regressor of a fit form: ln(E) for the log law, E for the linear one."""
@@ -249,50 +230,6 @@ def _bound_E(fit: Mapping, value: float) -> float:
     return max(e, 0.0)
 
 
-def _machine(power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s) -> dict:
-    lim = {"power_min_W": power_min_W, "power_max_W": power_max_W,
-           "speed_min_mm_s": speed_min_mm_s, "speed_max_mm_s": speed_max_mm_s}
-    for k, v in lim.items():
-        if v is not None:
-            lim[k] = require_positive(k, v)
-    for lo, hi in (("power_min_W", "power_max_W"), ("speed_min_mm_s", "speed_max_mm_s")):
-        if lim[lo] is not None and lim[hi] is not None and not lim[lo] < lim[hi]:
-            raise InputError(lo, lim[lo], f"must be below {hi} = {lim[hi]}")
-    return lim
-
-
-def operating_point(energy_density_J_mm2: float, *, spot_diameter_mm: float = SPOT_DIAMETER_MM,
-                    power_min_W=None, power_max_W=None, speed_min_mm_s=None,
-                    speed_max_mm_s=None, what: str = "operating point") -> dict | None:
-    """The most productive (P, v) at a fixed E_P: the highest speed within the limits.
-
-    P = E_P Phi v grows with v, so v = min(speed_max, power_max / (E_P Phi)).
-    Returns None without an upper speed or power limit (v is then unbounded);
-    raises InputError when no speed satisfies every limit.
-    """
-    e = require_positive(f"{what} energy_density_J_mm2", energy_density_J_mm2)
-    phi = require_positive("spot_diameter_mm", spot_diameter_mm)
-    lim = _machine(power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s)
-    caps = {}
-    if lim["speed_max_mm_s"] is not None:
-        caps["speed_max_mm_s"] = lim["speed_max_mm_s"]
-    if lim["power_max_W"] is not None:
-        caps["power_max_W"] = lim["power_max_W"] / (e * phi)
-    if not caps:
-        return None
-    limited_by = min(caps, key=caps.get)
-    v = caps[limited_by]
-    floors = {"speed_min_mm_s": lim["speed_min_mm_s"] or 0.0,
-              "power_min_W": (lim["power_min_W"] or 0.0) / (e * phi)}
-    v_floor = max(floors.values())
-    if v < v_floor * (1.0 - 1e-12):
-        raise InputError(f"{what} energy_density_J_mm2", e,
-                         f"is out of reach of the machine: it needs {v_floor:.6g} mm/s "
-                         f"({max(floors, key=floors.get)}) but {limited_by} allows at most "
-                         f"{v:.6g} mm/s (limits {lim})")
-    return {"power_W": e * phi * v, "speed_mm_s": v, "limited_by": limited_by}
-
-
 def _in_range(e: float, rng: tuple[float, float]) -> bool:
     lo, hi = rng
     return lo * (1.0 - _RANGE_RTOL) <= e <= hi * (1.0 + _RANGE_RTOL)
@@ -331,7 +268,7 @@ def derive_window(fits, *, layer_thickness_mm: float, ssr_C=SSR_PEEK_C, swept_ra
         raise InputError("swept_range_J_mm2", swept_range_J_mm2, "must be (min, max) energy density") from None
     if not (math.isfinite(e_lo) and math.isfinite(e_hi) and 0.0 < e_lo < e_hi):
         raise InputError("swept_range_J_mm2", swept_range_J_mm2, "must be finite with 0 < min < max")
-    machine = _machine(power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s)
+    machine = machine_limits(power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s)
     f = _check_fits(fits)
     fd, ft, fw = f["depth_mm"], f["peak_temperature_C"], f["width_mm"]
     swept = (e_lo, e_hi)

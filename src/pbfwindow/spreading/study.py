@@ -27,7 +27,6 @@ from .lammps.detect import find_lammps
 from .lammps.run import LammpsRunError
 from .lammps.spread import spread_lammps
 from .layer import analyze_layer
-from .window import write_window_report
 
 #: METHOD 2.2: the reference design.
 SPEEDS_M_S = (0.1, 0.2, 0.3, 0.4, 0.5)
@@ -223,6 +222,7 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
     if rows:
         files["spreading_csv"] = str(write_csv(inside(root, "spreading.csv"), ROW_COLUMNS,
                                                [[r[c] for c in ROW_COLUMNS] for r in rows]))
+        from .plots import write_window_report   # matplotlib: imported when the plots are drawn
         files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
                                          material_models={mat.key: mat}))
         window = read_json(files["json"])

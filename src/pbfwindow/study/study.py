@@ -24,6 +24,7 @@ from ..io import inside, read_csv, read_json, read_toml, write_json
 from ..io import out_dir as make_out_dir
 from ..materials import load_material
 from ..sintering.calibration import apply_calibration
+from ..sintering.laser import DEFAULT_MACHINE
 from ..sintering.track import SinterSettings, run_sinter
 from ..spreading.study import run_spreading_study
 from .report import write_report
@@ -59,9 +60,9 @@ class SinteringSection(BaseModel):
 
 class MachineSection(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    power_max_W: float = Field(50.0, gt=0)
-    speed_min_mm_s: float = Field(500.0, gt=0)
-    speed_max_mm_s: float = Field(5000.0, gt=0)
+    power_max_W: float = Field(DEFAULT_MACHINE["power_max_W"], gt=0)
+    speed_min_mm_s: float = Field(DEFAULT_MACHINE["speed_min_mm_s"], gt=0)
+    speed_max_mm_s: float = Field(DEFAULT_MACHINE["speed_max_mm_s"], gt=0)
 
 
 class StudyCase(BaseModel):
@@ -76,7 +77,7 @@ class StudyCase(BaseModel):
         try:
             return cls.model_validate(data)
         except ValidationError as exc:
-            raise from_validation(exc, "study case") from None
+            raise from_validation(exc, "study case ") from None
 
     @classmethod
     def from_toml(cls, path) -> "StudyCase":

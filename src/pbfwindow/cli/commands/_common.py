@@ -5,6 +5,7 @@ from __future__ import annotations
 from ...io import read_json
 from ...materials import load_material
 from ...sintering.calibration import apply_calibration
+from ...sintering.laser import DEFAULT_MACHINE, SPOT_DIAMETER_MM, spot_radius_m
 from ...sintering.track import SinterSettings
 
 
@@ -15,7 +16,8 @@ def add_material(p, default="peek"):
 
 def add_sinter_options(p):
     p.add_argument("--layer-thickness-mm", type=float, default=0.13, help="layer thickness t (default 0.13)")
-    p.add_argument("--spot-diameter-mm", type=float, default=0.6, help="laser spot diameter (default 0.6)")
+    p.add_argument("--spot-diameter-mm", type=float, default=SPOT_DIAMETER_MM,
+                   help=f"laser spot diameter (default {SPOT_DIAMETER_MM:g})")
     p.add_argument("--mesh", default="reference",
                    help="fine mesh: 'reference' (0.03 x 0.03 x 0.05 mm, METHOD 3.4), 'converged' "
                         "(0.03 x 0.03 x 0.01 mm) or 'dx,dy,dz' in mm (default reference)")
@@ -24,9 +26,10 @@ def add_sinter_options(p):
                    help="powder porosity (default: from the material's tap density)")
     p.add_argument("--haz-outer-C", type=float, default=None,
                    help="outer HAZ threshold (default: the melt onset)")
-    p.add_argument("--power-max-W", type=float, default=None, help="machine laser power limit (default 50)")
-    p.add_argument("--speed-min-mm-s", type=float, default=None, help="machine scan speed minimum (default 500)")
-    p.add_argument("--speed-max-mm-s", type=float, default=None, help="machine scan speed maximum (default 5000)")
+    for flag, key, what in (("--power-max-W", "power_max_W", "laser power limit"),
+                            ("--speed-min-mm-s", "speed_min_mm_s", "scan speed minimum"),
+                            ("--speed-max-mm-s", "speed_max_mm_s", "scan speed maximum")):
+        p.add_argument(flag, type=float, default=None, help=f"machine {what} (default {DEFAULT_MACHINE[key]:g})")
     p.add_argument("--scheduler", default=None,
                    help="run the points on Dask: 'local' (a LocalCluster) or a scheduler address")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -38,7 +41,7 @@ def sinter_inputs(args):
     if args.calibration:
         mat = apply_calibration(mat, read_json(args.calibration, "--calibration"))
     s = SinterSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh,
-                       spot_radius_m=0.5e-3 * args.spot_diameter_mm,
+                       spot_radius_m=spot_radius_m(args.spot_diameter_mm),
                        porosity=args.porosity, haz_outer_C=args.haz_outer_C)
     machine = {k: v for k, v in (("power_max_W", args.power_max_W), ("speed_min_mm_s", args.speed_min_mm_s),
                                  ("speed_max_mm_s", args.speed_max_mm_s)) if v is not None}
@@ -70,5 +73,20 @@ def print_window(window, files=None):
               + ("none" if risk["empty"] else f"E_P = {risk['energy_density_min_J_mm2']:.5f} .. "
                                               f"{risk['energy_density_max_J_mm2']:.5f} J/mm2")
               + f"; interior inside: {risk['interior_inside']}, contour inside: {risk['contour_inside']}")
+    print_files(files)
+
+
+def print_spreading_window(window, label: str | None = None):
+    """One line: the optimal thickness with its speed, packing and density, or why there is none."""
+    head = f"{label}: " if label else ""
+    w = window
+    if w.get("optimal_thickness_mm") is not None:
+        print(f"{head}optimal thickness {w['optimal_thickness_mm']:g} mm at {w['speed_m_s']:g} m/s, "
+              f"packing fraction {w['packing_fraction']:.3f}, density {w['density_mean_g_cm3']:.3f} g/cm3")
+    else:
+        print(f"{head}no acceptable layer: {w.get('reason')}")
+
+
+def print_files(files):
     for k, v in (files or {}).items():
         print(f"  {k}: {v}")

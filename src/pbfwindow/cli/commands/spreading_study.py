@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ...io import read_toml
 from ...spreading.study import run_spreading_study
+from ._common import print_files, print_spreading_window
 
 NAME = "spreading-study"
 HELP = "run the spreading design (METHOD 2.2) and derive the spreading window and optimal thickness"
@@ -44,13 +45,7 @@ def run(args) -> int:
     res = run_spreading_study(args.material, design=args.design, seeds=args.seeds, speeds_m_s=args.speeds_m_s,
                               thicknesses_mm=args.thicknesses_mm, case=case_overrides(args), out_dir=args.out,
                               scheduler=sched, workers=args.workers, progress=not args.quiet)
-    w = res["window"]
     print(f"{len(res['rows'])} runs in {res['wall_s']:.0f} s ({res['reused']} reused, {len(res['failed'])} failed)")
-    if w.get("optimal_thickness_mm") is not None:
-        print(f"optimal thickness {w['optimal_thickness_mm']:g} mm at {w['speed_m_s']:g} m/s: "
-              f"packing fraction {w['packing_fraction']:.3f}, density {w['density_mean_g_cm3']:.3f} g/cm3")
-    else:
-        print(f"no acceptable layer: {w.get('reason')}")
-    for k, v in res["files"].items():
-        print(f"  {k}: {v}")
+    print_spreading_window(res["window"])
+    print_files(res["files"])
     return 0

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from ...io import read_json, read_toml
 from ...materials import load_material
-from ...spreading.window import read_spreading_table, write_window_report
+from ...spreading.window import read_spreading_table
+from ._common import print_files, print_spreading_window
 
 NAME = "spreading-window"
 HELP = ("derive the spreading window and optimal thickness from spreading.csv tables (e.g. PEEK and "
@@ -28,14 +29,10 @@ def run(args) -> int:
             models[m] = load_material(m)
         except Exception:    # a table of a user material: D50 and tap density from --criteria
             pass
+    from ...spreading.plots import write_window_report   # matplotlib: imported when the plots are drawn
     files = write_window_report(rows, args.out, criteria, speed_m_s=args.speed_m_s, material_models=models)
     data = read_json(files["json"])
     for m, w in (data.get("windows") or {data["material"]: data}).items():
-        if w.get("optimal_thickness_mm") is not None:
-            print(f"{m}: optimal thickness {w['optimal_thickness_mm']:g} mm at {w['speed_m_s']:g} m/s, "
-                  f"packing {w['packing_fraction']:.3f}, density {w['density_mean_g_cm3']:.3f} g/cm3")
-        else:
-            print(f"{m}: no acceptable layer: {w.get('reason')}")
-    for k, v in files.items():
-        print(f"  {k}: {v}")
+        print_spreading_window(w, m)
+    print_files(files)
     return 0

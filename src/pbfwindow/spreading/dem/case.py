@@ -8,13 +8,12 @@ key is a field name below.
 
 from __future__ import annotations
 
-import tomllib
-from pathlib import Path
 from typing import Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ...errors import InputError
+from ...errors import from_validation
+from ...io import read_toml
 
 
 class SpreadCase(BaseModel):
@@ -67,19 +66,11 @@ class SpreadCase(BaseModel):
         try:
             return cls(**kw)
         except ValidationError as exc:
-            err = exc.errors()[0]
-            loc = ".".join(str(p) for p in err["loc"]) or "case"
-            raise InputError(loc, err.get("input"), err["msg"]) from None
+            raise from_validation(exc, whole="case") from None
 
     @classmethod
     def from_toml(cls, path, **overrides) -> "SpreadCase":
-        p = Path(path)
-        if not p.is_file():
-            raise InputError("--case", str(path), "file not found")
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise InputError("--case", str(path), f"is not valid TOML ({exc})") from None
+        data = read_toml(path, "--case")
         data.update({k: v for k, v in overrides.items() if v is not None})
         return cls.build(**data)
 

@@ -14,7 +14,7 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ...errors import InputError
+from ...errors import InputError, from_validation
 from ...materials import load_material
 
 # Column layout of the pair table (float64 [S+1, S+1, NPAR]).
@@ -101,9 +101,7 @@ def load_dem(material: str, shear_modulus_Pa: float | None = None) -> DemMateria
     try:
         dem = DemMaterial.model_validate(mat.dem)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(p) for p in err["loc"])
-        raise InputError(f"material {material}: dem.{loc}", err.get("input"), err["msg"]) from None
+        raise from_validation(exc, f"material {material}: dem.") from None
     if shear_modulus_Pa is not None:
         if not shear_modulus_Pa > 0:
             raise InputError("shear_modulus_Pa", shear_modulus_Pa, "must be > 0")

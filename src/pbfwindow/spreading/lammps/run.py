@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import InputError
-from ...io import read_json
+from ...io import existing_file, read_json
 from ...particles import ParticleState
 from .deck import (
     COMPLETE_MARK,
@@ -160,9 +160,7 @@ def run_lammps(deck_dir, ranks: int = 1, launcher=None, timeout_s: float | None 
 def parse_dump(path) -> tuple[int, np.ndarray, dict]:
     """(timestep, rows as float array with DUMP_COLUMNS order (+ iy if present), box) of a
     one-snapshot text dump."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError("LAMMPS dump", str(path), "file not found")
+    p = existing_file(path, "LAMMPS dump")
     lines = p.read_text(errors="replace").splitlines()
 
     def bad(why):

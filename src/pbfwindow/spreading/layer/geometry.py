@@ -144,6 +144,16 @@ def sphere_box_volume(r, x0, x1, y0, y1, z0, z1, gl_map, gl_jac):
     return vol
 
 
+@nb.njit(cache=True, fastmath=False, inline="always")
+def _y_image(y, im, period):
+    """Image im of a y coordinate on a periodic bed: y, y - period, y + period (im = 0, 1, 2)."""
+    if im == 1:
+        return y - period
+    if im == 2:
+        return y + period
+    return y
+
+
 @nb.njit(cache=True, parallel=True, fastmath=False)
 def _region_mass_kernel(pos, rad, rho_eff, spec, use, xe, ye, z0, z1, period_y,
                         nspec, nchunks, gl_map, gl_jac):
@@ -168,11 +178,7 @@ def _region_mass_kernel(pos, rad, rho_eff, spec, use, xe, ye, z0, z1, period_y,
             vfull = 4.0 / 3.0 * math.pi * r * r * r
             nimg = 3 if period_y > 0.0 else 1
             for im in range(nimg):
-                cy = pos[i, 1]
-                if im == 1:
-                    cy -= period_y
-                elif im == 2:
-                    cy += period_y
+                cy = _y_image(pos[i, 1], im, period_y)
                 if cy + r <= ye[0] or cy - r >= ye[ny]:
                     continue
                 # sub-regions overlapped by the sphere's bounding box
@@ -247,11 +253,7 @@ def _height_map_kernel(pos, rad, order, col_start, x0, dx, nx, y0, dy, ny, perio
                 half = math.sqrt(rem)
                 nimg = 3 if period_y > 0.0 else 1
                 for im in range(nimg):
-                    cy = pos[i, 1]
-                    if im == 1:
-                        cy -= period_y
-                    elif im == 2:
-                        cy += period_y
+                    cy = _y_image(pos[i, 1], im, period_y)
                     j0 = int(math.ceil((cy - half - y0) / dy - 0.5))
                     j1 = int(math.floor((cy + half - y0) / dy - 0.5))
                     j0 = max(j0, 0)

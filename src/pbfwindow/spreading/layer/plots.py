@@ -1,4 +1,4 @@
-"""Pictures of a spread layer (matplotlib, Agg backend, PNG written atomically).
+"""Pictures of a spread layer (matplotlib Figures, PNG written by pbfwindow.plotting).
 
 Particles are drawn as collections in data units (one artist for all of them),
 so the pictures stay cheap for tens of thousands of spheres.
@@ -8,28 +8,16 @@ from __future__ import annotations
 
 import math
 
-import matplotlib
+import numpy as np
+from matplotlib.collections import EllipseCollection
+from matplotlib.patches import Circle, Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import EllipseCollection  # noqa: E402
-from matplotlib.patches import Circle, Rectangle  # noqa: E402
-
-from ...errors import InputError  # noqa: E402
-from ...io import atomic_path  # noqa: E402
-from ...particles import ParticleState  # noqa: E402
-from .quality import LayerQuality, layer_slab  # noqa: E402
+from ...errors import InputError
+from ...particles import ParticleState
+from ...plotting import Figure, save_png
+from .quality import LayerQuality, layer_slab
 
 MM = 1e3
-
-
-def save_figure(fig, path) -> str:
-    """Write fig as PNG atomically and close it."""
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=130, bbox_inches="tight")
-    plt.close(fig)
-    return str(path)
 
 
 def _circles(ax, x, y, r, values, cmap, vmin=None, vmax=None, **kw):
@@ -57,7 +45,8 @@ def plot_top_view(state: ParticleState, quality: LayerQuality | None, path) -> s
         y0, y1 = float(pos[:, 1].min()), float(pos[:, 1].max())
     w = 11.0
     h = max(2.0, min(8.0, w * (y1 - y0) / max(x1 - x0, 1e-12) * 1.3 + 1.2))
-    fig, ax = plt.subplots(figsize=(w, h))
+    fig = Figure(figsize=(w, h))
+    ax = fig.subplots()
     coll = _circles(ax, pos[o, 0], pos[o, 1], r[o], (top[o] - z_lo) * 1e6, "viridis",
                     vmin=0.0, vmax=max((z_hi - z_lo) * 1e6 * 1.3, 1e-9), linewidths=0)
     if quality is not None:
@@ -78,7 +67,7 @@ def plot_top_view(state: ParticleState, quality: LayerQuality | None, path) -> s
     ax.set_ylabel("y (mm, periodic)")
     ax.set_title("Top view of the layer (base particles hidden)")
     fig.colorbar(coll, ax=ax, label="particle top above base (µm)", shrink=0.8)
-    return save_figure(fig, path)
+    return str(save_png(fig, path, dpi=130))
 
 
 def plot_cross_section(state: ParticleState, path, *, y_m=None, x_range_m=None) -> str:
@@ -103,7 +92,8 @@ def plot_cross_section(state: ParticleState, path, *, y_m=None, x_range_m=None) 
     L = x_range_m[1] - x_range_m[0]
     w = 12.0
     h = max(2.0, min(7.0, w * (zmax - zmin) / max(L, 1e-12) + 1.5))
-    fig, ax = plt.subplots(figsize=(w, h))
+    fig = Figure(figsize=(w, h))
+    ax = fig.subplots()
     diam = 2e6 * r[cut]
     if base.any():
         d = 2 * rc[base] * MM
@@ -125,14 +115,15 @@ def plot_cross_section(state: ParticleState, path, *, y_m=None, x_range_m=None) 
     ax.set_title(f"Cross-section at y = {y_m * MM:.3f} mm (grey: base)")
     if coll is not None:
         fig.colorbar(coll, ax=ax, label="particle diameter (µm)", shrink=0.8)
-    return save_figure(fig, path)
+    return str(save_png(fig, path, dpi=130))
 
 
 def plot_region_densities(quality: LayerQuality, path) -> str:
     """Bar chart of the sub-region densities with their mean and the tap density."""
     d = quality.densities_kg_m3 / 1000.0
     names = [s.name.replace("Omega", "Ω") for s in quality.subregions]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
     ax.bar(names, d, color="tab:blue")
     ax.axhline(d.mean(), color="k", lw=1,
                label=f"mean {d.mean():.4f} ± {quality.density_sd_kg_m3 / 1000:.4f} g/cm³ (SD)")
@@ -142,7 +133,7 @@ def plot_region_densities(quality: LayerQuality, path) -> str:
     ax.set_ylabel("density (g/cm³)")
     ax.set_title("Density of the sub-regions of the central layer")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8)
-    return save_figure(fig, path)
+    return str(save_png(fig, path, dpi=130))
 
 
 def plot_velocity_field(state: ParticleState, *, roller_x_m: float, path, roller_radius_m=None,
@@ -186,7 +177,8 @@ def plot_velocity_field(state: ParticleState, *, roller_x_m: float, path, roller
         idx = idx[:: int(math.ceil(len(idx) / max_arrows))]
     speed = np.linalg.norm(v[idx], axis=1)
     zmax = float((pos[idx, 2] + state.radius_m[lay][idx]).max()) if len(idx) else z_hi
-    fig, ax = plt.subplots(figsize=(10, 5))
+    fig = Figure(figsize=(10, 5))
+    ax = fig.subplots()
     if len(idx):
         q = ax.quiver(pos[idx, 0] * MM, pos[idx, 2] * MM, v[idx, 0], v[idx, 2], speed, cmap="turbo",
                       angles="uv", pivot="tail", width=0.0025)
@@ -203,4 +195,4 @@ def plot_velocity_field(state: ParticleState, *, roller_x_m: float, path, roller
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("z (mm)")
     ax.set_title(f"Velocity field around the roller (x = {rx * MM:.3f} mm), x-z components")
-    return save_figure(fig, path)
+    return str(save_png(fig, path, dpi=130))

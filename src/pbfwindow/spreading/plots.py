@@ -1,0 +1,132 @@
+"""Plots of the spreading study: layer density against speed and thickness, and the
+spreading window in the (speed, thickness) plane (drawn on bare matplotlib Figures,
+written by pbfwindow.plotting.save_png); `write_window_report` writes them with
+spreading_window.json."""
+
+from __future__ import annotations
+
+from typing import Iterable, Mapping
+
+import numpy as np
+from matplotlib.patches import Rectangle
+
+from ..errors import InputError
+from ..io import inside, write_json
+from ..io import out_dir as make_out_dir
+from ..plotting import Figure, save_png
+from .window import WindowCriteria, aggregate_seeds, check_rows, describe_criteria, spreading_window
+
+
+def plot_density_trends(points: list[dict], x: str, path) -> str:
+    """Density mean (top) and SD (bottom) against speed or thickness, one column per material.
+
+    points: aggregate_seeds() output; x: 'speed_m_s' or 'layer_thickness_mm'.
+    One line per value of the other variable; error bars are the 95 % CI.
+    """
+    if x not in ("speed_m_s", "layer_thickness_mm"):
+        raise InputError("x", x, "must be 'speed_m_s' or 'layer_thickness_mm'")
+    other = "layer_thickness_mm" if x == "speed_m_s" else "speed_m_s"
+    mats = sorted({p["material"] for p in points})
+    fig = Figure(figsize=(4.2 * len(mats), 6.5))
+    axes = fig.subplots(2, len(mats), squeeze=False, sharey="row", sharex=True)
+    for j, mat in enumerate(mats):
+        mp = [p for p in points if p["material"] == mat]
+        for ov in sorted({p[other] for p in mp}):
+            line = sorted((p for p in mp if p[other] == ov), key=lambda p: p[x])
+            if len(line) < 2 and len({p[other] for p in mp}) > 1:
+                continue                       # a lone point of another sweep: not a trend
+            xs = [p[x] for p in line]
+            lab = f"t = {ov:g} mm" if other == "layer_thickness_mm" else f"u = {ov:g} m/s"
+            for i, m in enumerate(("density_mean_g_cm3", "density_sd_g_cm3")):
+                ys = [p[m + "_mean"] for p in line]
+                es = [p.get(m + "_ci95") or 0.0 for p in line]
+                axes[i, j].errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=lab)
+        axes[0, j].set_title(mat)
+        axes[1, j].set_xlabel("roller speed (m/s)" if x == "speed_m_s" else "layer thickness (mm)")
+        axes[0, j].legend(fontsize=7)
+    axes[0, 0].set_ylabel("layer density, mean of Ω1–Ω9 (g/cm³)")
+    axes[1, 0].set_ylabel("density SD over Ω1–Ω9 (g/cm³)")
+    fig.suptitle("Layer density against " + ("speed" if x == "speed_m_s" else "thickness")
+                 + " (error bars: 95 % CI over seeds)")
+    return str(save_png(fig, path, dpi=120))
+
+
+def _edges(vals, default_half):
+    v = np.array(sorted(vals), float)
+    if len(v) == 1:
+        return {v[0]: (v[0] - default_half, v[0] + default_half)}
+    mid = 0.5 * (v[1:] + v[:-1])
+    lo = np.concatenate(([v[0] - (mid[0] - v[0])], mid))
+    hi = np.concatenate((mid, [v[-1] + (v[-1] - mid[-1])]))
+    return {a: (b, c) for a, b, c in zip(v, lo, hi)}
+
+
+def plot_window(window: dict, path) -> str:
+    """The spreading window in the (speed, thickness) plane: acceptable cells shaded, criteria printed."""
+    pts = window["points"]
+    ex = _edges({p["speed_m_s"] for p in pts}, 0.05)
+    ey = _edges({p["layer_thickness_mm"] for p in pts}, 0.005)
+    fig = Figure(figsize=(7.5, 5.5))
+    ax = fig.subplots()
+    for p in pts:
+        x0, x1 = ex[p["speed_m_s"]]
+        y0, y1 = ey[p["layer_thickness_mm"]]
+        if p["acceptable"]:
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="tab:green", alpha=0.3, lw=0))
+    ok = [p for p in pts if p["acceptable"]]
+    bad = [p for p in pts if not p["acceptable"]]
+    if ok:
+        ax.plot([p["speed_m_s"] for p in ok], [p["layer_thickness_mm"] for p in ok], "o",
+                color="tab:green", label="acceptable")
+    if bad:
+        ax.plot([p["speed_m_s"] for p in bad], [p["layer_thickness_mm"] for p in bad], "x",
+                color="tab:red", label="rejected")
+        for p in bad:
+            ax.annotate(",".join(k[0] for k, v in p["checks"].items() if not v),
+                        (p["speed_m_s"], p["layer_thickness_mm"]), textcoords="offset points",
+                        xytext=(4, 4), fontsize=7, color="tab:red")
+    if window.get("optimal_thickness_mm") is not None:
+        ax.plot([window["speed_m_s"]], [window["optimal_thickness_mm"]], "*", ms=16, color="gold",
+                mec="k", label=f"optimal t = {window['optimal_thickness_mm']:g} mm")
+    c = window["criteria"]
+    text = describe_criteria(WindowCriteria.model_validate(c)).replace(", ", "\n") + "\n" + (
+            "rejected by: d density, u uniformity, s surface, b bare")
+    if window.get("reason"):
+        text += "\nno acceptable point at the chosen speed"
+    ax.text(0.02, 0.98, text, transform=ax.transAxes, va="top", fontsize=8,
+            bbox=dict(boxstyle="round", fc="white", alpha=0.85))
+    allx = [v for pair in ex.values() for v in pair]
+    ally = [v for pair in ey.values() for v in pair]
+    ax.set_xlim(min(allx), max(allx))
+    ax.set_ylim(min(ally), max(ally) + 0.35 * (max(ally) - min(ally)))
+    ax.set_xlabel("roller speed u (m/s)")
+    ax.set_ylabel("layer thickness t (mm)")
+    ax.set_title(f"Spreading window: {window['material']}")
+    ax.legend(loc="lower right", fontsize=8)
+    return str(save_png(fig, path, dpi=120))
+
+
+def write_window_report(rows: Iterable[Mapping], out_dir, criteria=None, *, speed_m_s=None,
+                        material_models: Mapping | None = None) -> dict:
+    """Window of every material of the table, its plots and spreading_window.json.
+
+    spreading_window.json is the window dict for a one-material table, else
+    {"windows": {material: window}}.  Returns {name: path}.
+    """
+    rows = check_rows(rows)
+    root = make_out_dir(out_dir)
+    mats = sorted({r["material"] for r in rows})
+    models = dict(material_models or {})
+    windows = {m: spreading_window(rows, criteria, material=m, speed_m_s=speed_m_s,
+                                   material_model=models.get(m)) for m in mats}
+    pts = aggregate_seeds(rows)
+    files = {"density_vs_speed": plot_density_trends(pts, "speed_m_s",
+                                                     inside(root, "spreading_density_vs_speed.png")),
+             "density_vs_thickness": plot_density_trends(pts, "layer_thickness_mm",
+                                                         inside(root, "spreading_density_vs_thickness.png"))}
+    for m, w in windows.items():
+        safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in m)
+        files[f"window_{m}"] = plot_window(w, inside(root, f"spreading_window_{safe}.png"))
+    data = next(iter(windows.values())) if len(windows) == 1 else {"windows": windows}
+    files["json"] = str(write_json(inside(root, "spreading_window.json"), data))
+    return files
