@@ -101,7 +101,7 @@ def time_sweep(mesh, points):
         err = None
         try:
             out = run_sinter(MATERIAL, points=points, settings=s, out_dir=tmp, progress=False, plots=False)
-            rows, window = out["rows"], out["window"]
+            rows, window = [r.model_dump() for r in out.rows], out.window.model_dump()
         except InputError as exc:   # the window can fail on an odd sweep; the timing still counts
             err, rows, window = str(exc), [], None
         wall = time.perf_counter() - t0
@@ -117,7 +117,7 @@ def time_sweep(mesh, points):
            "max_energy_imbalance": max((abs(r["energy_imbalance"]) for r in rows), default=float("nan")),
            "rows": rows, "error": err}
     if window is not None:
-        res["window"] = {k: window.get(k) for k in ("window", "contour", "interior")}
+        res["window"] = {k: window.get(k) for k in ("bounds", "contour", "interior")}
     return res
 
 
@@ -309,7 +309,7 @@ def main(argv=None):
         if s["error"]:
             print(f"\nwindow on the {s['mesh']} mesh failed: {s['error']}")
         elif "window" in s:
-            w, c, i = s["window"]["window"], s["window"]["contour"], s["window"]["interior"]
+            w, c, i = s["window"]["bounds"], s["window"]["contour"], s["window"]["interior"]
             if not (w and c and i):
                 print(f"\n{s['mesh']} mesh: window {s['window']}")
                 continue

@@ -53,8 +53,8 @@ def main(argv=None):
         with tempfile.TemporaryDirectory() as tmp:
             t = time.perf_counter()
             r = run_spreading_study("peek", out_dir=tmp, scheduler="local", workers=workers, **kw)
-            out[workers] = {"wall_s": time.perf_counter() - t, "rows": r["rows"]}
-        each = ", ".join(format(x["wall_s"], ".0f") for x in r["rows"])
+            out[workers] = {"wall_s": time.perf_counter() - t, "rows": r.rows}
+        each = ", ".join(format(x["wall_s"], ".0f") for x in r.rows)
         print(f"{workers} worker(s): {out[workers]['wall_s']:.1f} s for {len(r['rows'])} runs ({each} s each)")
     same = [x["density_mean_g_cm3"] for x in out[1]["rows"]] == [x["density_mean_g_cm3"] for x in out[2]["rows"]]
     up = out[1]["wall_s"] / out[2]["wall_s"]

@@ -45,14 +45,22 @@ def require_range(field: str, value: float, lo: float, hi: float,
     return v
 
 
-def from_validation(exc, prefix: str = "", *, whole: str | None = None) -> InputError:
+def from_validation(exc, prefix: str = "", *, whole: str | None = None, names=None) -> InputError:
     """The first error of a pydantic ValidationError as an InputError (field, value, message).
 
     The field is `prefix` followed by the error's dotted location ("study case " +
-    "spreading.seeds", "criteria." + "d50_um"); an error about the whole input (no
-    location) is named `whole`, else the prefix itself, else "input".
+    "spreading.seeds", "criteria." + "d50_um"); `names` renames the location's first
+    part (a field's title); an error about the whole input (no location) is named
+    `whole`, else the prefix itself, else "input".  An InputError raised inside a
+    validator is returned as it is.
     """
     err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"])
+    raised = (err.get("ctx") or {}).get("error")
+    if isinstance(raised, InputError):
+        return raised
+    parts = [str(p) for p in err["loc"]]
+    if parts and names:
+        parts[0] = names.get(parts[0], parts[0])
+    loc = ".".join(parts)
     field = prefix + loc if loc else (whole or prefix.strip() or "input")
     return InputError(field, err.get("input"), err["msg"])

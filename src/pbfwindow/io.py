@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
+from pydantic import BaseModel
 
 from .errors import InputError
 
@@ -68,6 +69,8 @@ def write_text(path, text: str) -> Path:
 
 
 def _jsonable(obj):
+    if isinstance(obj, BaseModel):          # a typed record: its model_dump
+        return _jsonable(obj.model_dump())
     if isinstance(obj, Mapping):
         return {str(k): _jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):

@@ -26,10 +26,10 @@ def test_sinter_end_to_end(tmp_path, capsys):
     e = [float(r["energy_density_J_mm2"]) for r in rows]
     assert e == sorted(e)
     w = json.loads((out / "window.json").read_text())
-    for key in ("layer_thickness_mm", "fits", "contour", "interior", "window"):
+    for key in ("layer_thickness_mm", "fits", "contour", "interior", "bounds"):
         assert key in w
     assert w["fits"]["depth_mm"]["form"] == "log" and w["fits"]["peak_temperature_C"]["form"] == "linear"
-    lo, hi = w["window"]["energy_density_min_J_mm2"], w["window"]["energy_density_max_J_mm2"]
+    lo, hi = w["bounds"]["energy_density_min_J_mm2"], w["bounds"]["energy_density_max_J_mm2"]
     assert lo < w["interior"]["energy_density_J_mm2"] <= hi
     assert w["contour"]["beam_offset_mm"] == pytest.approx(w["contour"]["melt_width_mm"] / 2)
     assert (out / "window.png").stat().st_size > 10_000 and (out / "fits.png").is_file()

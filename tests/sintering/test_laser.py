@@ -45,5 +45,5 @@ def test_the_default_spot_and_machine_are_the_ones_of_the_settings():
     from pbfwindow.sintering.track import SinterSettings
     assert SinterSettings().spot_radius_m == spot_radius_m(SPOT_DIAMETER_MM) == 0.3e-3
     assert SinterSettings().spot_diameter_mm == spot_diameter_mm(0.3e-3) == SPOT_DIAMETER_MM
-    op = operating_point(0.015, **DEFAULT_MACHINE)       # 45 W at the top speed, under the 50 W limit
-    assert op["limited_by"] == "speed_max_mm_s" and op["speed_mm_s"] == DEFAULT_MACHINE["speed_max_mm_s"]
+    op = operating_point(0.015, **DEFAULT_MACHINE.model_dump())   # 45 W at the top speed, under 50 W
+    assert op["limited_by"] == "speed_max_mm_s" and op["speed_mm_s"] == DEFAULT_MACHINE.speed_max_mm_s

@@ -188,9 +188,9 @@ def test_window_without_interior_point_validates_without_hatch_check(tmp_path):
                      "peak_temperature_C": 20000.0 * e + 350.0, "haz_mm": -0.03 * _np.log(e) - 0.05})
     win = derive_window(fit_melt_pools(rows), layer_thickness_mm=0.13, swept_range_J_mm2=(0.003, 0.03),
                         require_interior=False)
-    assert win["interior"]["feasible"] is False
+    assert win.interior.feasible is False
     wpath = tmp_path / "window.json"
-    wpath.write_text(_json.dumps(win))
+    wpath.write_text(_json.dumps(win.model_dump()))
     spec = tmp_path / "spec.csv"
     spec.write_text("point,power_W,speed_mm_s,hatch_mm,density_g_cm3_1,tensile_MPa_mean,tensile_MPa_sd\n"
                     "A,19,2500,0.2,1.2,50,2\n")

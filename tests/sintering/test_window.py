@@ -71,11 +71,11 @@ def test_fits_recover_exact_laws_with_r2_one():
     fits = fit_melt_pools(synthetic_rows())
     for q, (a, b) in {"depth_mm": (0.1, 0.6), "width_mm": (0.25, 1.6),
                       "peak_temperature_C": (12000.0, 350.0), "haz_mm": (-0.03, -0.05)}.items():
-        assert fits[q]["a"] == pytest.approx(a, rel=1e-9)
-        assert fits[q]["b"] == pytest.approx(b, rel=1e-9)
-        assert fits[q]["r2"] == pytest.approx(1.0, abs=1e-12)
-        assert fits[q]["n_points"] == 10
-    assert fits["depth_mm"]["form"] == "log" and fits["peak_temperature_C"]["form"] == "linear"
+        assert fits[q].a == pytest.approx(a, rel=1e-9)
+        assert fits[q].b == pytest.approx(b, rel=1e-9)
+        assert fits[q].r2 == pytest.approx(1.0, abs=1e-12)
+        assert fits[q].n_points == 10
+    assert fits["depth_mm"].form == "log" and fits["peak_temperature_C"].form == "linear"
 
 
 def test_fits_match_independent_regression_on_reference(tmp_path):
@@ -84,16 +84,16 @@ def test_fits_match_independent_regression_on_reference(tmp_path):
     p.write_text(REFERENCE_CSV)
     rows = read_melt_pools(p)
     fits = fit_melt_pools(rows)
-    E = np.array([r["energy_density_J_mm2"] for r in rows])
+    E = np.array([r.energy_density_J_mm2 for r in rows])
     for q, x in (("width_mm", np.log(E)), ("depth_mm", np.log(E)), ("haz_mm", np.log(E)),
                  ("peak_temperature_C", E)):
-        y = np.array([r[q] for r in rows])
+        y = np.array([getattr(r, q) for r in rows])
         ref = stats.linregress(x, y)
-        assert fits[q]["a"] == pytest.approx(ref.slope, rel=1e-10)
-        assert fits[q]["b"] == pytest.approx(ref.intercept, rel=1e-10, abs=1e-12)
-        assert fits[q]["r2"] == pytest.approx(ref.rvalue ** 2, rel=1e-10)
-        assert fits[q]["r2"] < 1.0
-    assert fits["haz_mm"]["r2"] < 0.9        # the published HAZ is far from a log law
+        assert fits[q].a == pytest.approx(ref.slope, rel=1e-10)
+        assert fits[q].b == pytest.approx(ref.intercept, rel=1e-10, abs=1e-12)
+        assert fits[q].r2 == pytest.approx(ref.rvalue ** 2, rel=1e-10)
+        assert fits[q].r2 < 1.0
+    assert fits["haz_mm"].r2 < 0.9        # the published HAZ is far from a log law
 
 
 def test_fit_value_and_inverse_are_consistent():
@@ -108,16 +108,16 @@ def test_rows_without_melt_only_enter_the_temperature_fit():
     cold = {"power_W": 3.0, "speed_mm_s": 2500.0, "energy_density_J_mm2": 0.002, "width_mm": 0.0,
             "depth_mm": 0.0, "peak_temperature_C": 12000.0 * 0.002 + 350.0, "haz_mm": ""}
     fits = fit_melt_pools(rows + [cold])
-    assert fits["depth_mm"]["n_points"] == 10 and fits["peak_temperature_C"]["n_points"] == 11
-    assert fits["depth_mm"]["a"] == pytest.approx(0.1, rel=1e-9)
-    assert fits["peak_temperature_C"]["r2"] == pytest.approx(1.0, abs=1e-12)
+    assert fits["depth_mm"].n_points == 10 and fits["peak_temperature_C"].n_points == 11
+    assert fits["depth_mm"].a == pytest.approx(0.1, rel=1e-9)
+    assert fits["peak_temperature_C"].r2 == pytest.approx(1.0, abs=1e-12)
 
 
 def test_energy_density_filled_in_and_checked():
     rows = synthetic_rows()
     for r in rows:
         r["energy_density_J_mm2"] = ""
-    assert fit_melt_pools(rows)["depth_mm"]["a"] == pytest.approx(0.1, rel=1e-9)
+    assert fit_melt_pools(rows)["depth_mm"].a == pytest.approx(0.1, rel=1e-9)
     rows[3]["energy_density_J_mm2"] = 2.0 * rows[3]["power_W"] / (PHI * rows[3]["speed_mm_s"])
     with pytest.raises(InputError, match="row 3 column energy_density_J_mm2"):
         fit_melt_pools(rows)
@@ -144,24 +144,24 @@ def test_window_contour_interior_match_hand_solution():
     ref = analytic()
     # by construction the depth sets the lower edge, the decomposition the upper one
     assert ref["Et"] > ref["ETlo"] and ref["EThi"] < ref["E2t"]
-    assert win["window"]["binding_min"] == "depth_min"
-    assert win["window"]["binding_max"] == "peak_temperature_max"
-    assert rel(win["window"]["energy_density_min_J_mm2"], ref["lo"]) < 1e-9
-    assert rel(win["window"]["energy_density_max_J_mm2"], ref["hi"]) < 1e-9
-    c, i = win["contour"], win["interior"]
-    assert rel(c["energy_density_J_mm2"], ref["Ec"]) < 1e-9
-    assert rel(c["melt_width_mm"], ref["wc"]) < 1e-9
-    assert rel(c["beam_offset_mm"], ref["wc"] / 2) < 1e-9
-    assert rel(c["peak_temperature_C"], SSR[1]) < 1e-9
-    assert rel(i["energy_density_J_mm2"], ref["Ei"]) < 1e-9
-    assert rel(i["depth_mm"], 1.5 * T) < 1e-9
-    assert rel(i["max_hatch_mm"], ref["wi"]) < 1e-9
-    assert SSR[0] <= i["peak_temperature_C"] <= SSR[1]
-    # the shape of window.json in the issue
-    assert set(win) >= {"layer_thickness_mm", "fits", "contour", "interior", "window"}
-    assert set(win["fits"]) >= {"width_mm", "depth_mm", "peak_temperature_C"}
-    for f in win["fits"].values():
-        assert set(f) >= {"a", "b", "r2", "form"}
+    assert win.bounds.binding_min == "depth_min"
+    assert win.bounds.binding_max == "peak_temperature_max"
+    assert rel(win.bounds.energy_density_min_J_mm2, ref["lo"]) < 1e-9
+    assert rel(win.bounds.energy_density_max_J_mm2, ref["hi"]) < 1e-9
+    c, i = win.contour, win.interior
+    assert rel(c.energy_density_J_mm2, ref["Ec"]) < 1e-9
+    assert rel(c.melt_width_mm, ref["wc"]) < 1e-9
+    assert rel(c.beam_offset_mm, ref["wc"] / 2) < 1e-9
+    assert rel(c.peak_temperature_C, SSR[1]) < 1e-9
+    assert rel(i.energy_density_J_mm2, ref["Ei"]) < 1e-9
+    assert rel(i.depth_mm, 1.5 * T) < 1e-9
+    assert rel(i.max_hatch_mm, ref["wi"]) < 1e-9
+    assert SSR[0] <= i.peak_temperature_C <= SSR[1]
+    # the shape of window.json in the issue (its E_P range under "bounds")
+    assert set(win.model_dump()) >= {"layer_thickness_mm", "fits", "contour", "interior", "bounds"}
+    assert set(win.fits) >= {"width_mm", "depth_mm", "peak_temperature_C"}
+    for f in win.fits.values():
+        assert set(f.model_dump()) >= {"a", "b", "r2", "form"}
 
 
 def test_depth_can_bind_both_edges():
@@ -170,9 +170,9 @@ def test_depth_can_bind_both_edges():
     fits = fit_melt_pools(synthetic_rows(T_lin=lin, E=np.linspace(0.005, 0.04, 8)))
     win = derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.005, 0.04))
     ref = analytic(T_lin=lin)
-    assert win["window"]["binding_min"] == "depth_min" and win["window"]["binding_max"] == "depth_max"
-    assert rel(win["window"]["energy_density_max_J_mm2"], ref["E2t"]) < 1e-9
-    assert rel(win["contour"]["depth_mm"], 2 * T) < 1e-9
+    assert win.bounds.binding_min == "depth_min" and win.bounds.binding_max == "depth_max"
+    assert rel(win.bounds.energy_density_max_J_mm2, ref["E2t"]) < 1e-9
+    assert rel(win.contour.depth_mm, 2 * T) < 1e-9
 
 
 def test_melt_end_can_bind_the_lower_edge():
@@ -182,18 +182,18 @@ def test_melt_end_can_bind_the_lower_edge():
     win = derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.005, 0.03))
     ref = analytic(d=d, T_lin=lin)
     assert ref["ETlo"] > ref["Et"]
-    assert win["window"]["binding_min"] == "peak_temperature_min"
-    assert rel(win["window"]["energy_density_min_J_mm2"], ref["ETlo"]) < 1e-9
+    assert win.bounds.binding_min == "peak_temperature_min"
+    assert rel(win.bounds.energy_density_min_J_mm2, ref["ETlo"]) < 1e-9
 
 
 def test_contour_takes_smallest_haz():
     """METHOD 4: HAZ shrinks with E -> highest E.  A HAZ growing with E flips the choice."""
     rows = synthetic_rows(haz=(0.03, 0.2))
     win = derive_window(fit_melt_pools(rows), layer_thickness_mm=T, swept_range_J_mm2=(0.003, 0.03))
-    assert win["contour"]["energy_density_J_mm2"] == win["window"]["energy_density_min_J_mm2"]
+    assert win.contour.energy_density_J_mm2 == win.bounds.energy_density_min_J_mm2
     no_haz = {k: v for k, v in fit_melt_pools(rows).items() if k != "haz_mm"}
     win = derive_window(no_haz, layer_thickness_mm=T, swept_range_J_mm2=(0.003, 0.03))
-    assert win["contour"]["energy_density_J_mm2"] == win["window"]["energy_density_max_J_mm2"]
+    assert win.contour.energy_density_J_mm2 == win.bounds.energy_density_max_J_mm2
 
 
 def test_window_edge_outside_sweep_is_an_error_naming_value_and_range():
@@ -206,7 +206,7 @@ def test_window_edge_outside_sweep_is_an_error_naming_value_and_range():
     assert exc.value.value == pytest.approx(ref["lo"], rel=1e-6)
     assert "0.012" in msg and "0.03" in msg
     win = derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.012, 0.03), extrapolate=True)
-    assert win["extrapolated"] == ["window.energy_density_min_J_mm2"]
+    assert win.extrapolated == ["window.energy_density_min_J_mm2"]
     # upper edge beyond the sweep
     with pytest.raises(InputError, match="energy_density_max_J_mm2"):
         derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.003, 0.015))
@@ -237,7 +237,7 @@ def test_interior_outside_ssr_is_an_error():
 @pytest.mark.parametrize("q, a", [("depth_mm", -0.1), ("depth_mm", 0.0), ("peak_temperature_C", -5.0)])
 def test_non_increasing_fits_are_rejected(q, a):
     fits = fit_melt_pools(synthetic_rows())
-    fits[q] = dict(fits[q], a=a)
+    fits[q] = fits[q].model_copy(update={"a": a})
     with pytest.raises(InputError, match="must increase with energy density") as exc:
         derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.003, 0.03))
     assert exc.value.field == f"fits.{q}.a"
@@ -268,10 +268,10 @@ def test_window_reports_operating_points():
     win = derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.003, 0.03),
                         power_max_W=30.0, speed_max_mm_s=5000.0)
     for name in ("contour", "interior"):
-        p = win[name]
-        assert p["power_W"] == pytest.approx(p["energy_density_J_mm2"] * PHI * p["speed_mm_s"], rel=1e-12)
-        assert p["power_W"] <= 30.0 * (1 + 1e-12) and p["speed_mm_s"] <= 5000.0
-    assert win["machine"]["power_max_W"] == 30.0
+        p = getattr(win, name)
+        assert p.power_W == pytest.approx(p.energy_density_J_mm2 * PHI * p.speed_mm_s, rel=1e-12)
+        assert p.power_W <= 30.0 * (1 + 1e-12) and p.speed_mm_s <= 5000.0
+    assert win.machine.power_max_W == 30.0
 
 
 # ----------------------------------------------------------------------------- convenience, I/O, plots
@@ -280,20 +280,20 @@ def test_window_from_reference_melt_pools(tmp_path):
     p = tmp_path / "melt_pools.csv"
     p.write_text(REFERENCE_CSV)
     win = window_from_melt_pools(read_melt_pools(p), layer_thickness_mm=T, material="peek")
-    assert win["ssr_C"] == [383.5, 588.07] and win["swept_range_J_mm2"] == [0.0067, 0.0208]
-    f = win["fits"]
+    assert win.ssr_C == [383.5, 588.07] and win.swept_range_J_mm2 == [0.0067, 0.0208]
+    f = win.fits
     # independent check of the edges from the fitted coefficients
-    assert rel(win["window"]["energy_density_min_J_mm2"],
-               math.exp((T - f["depth_mm"]["b"]) / f["depth_mm"]["a"])) < 1e-12
-    assert rel(win["window"]["energy_density_max_J_mm2"],
-               (588.07 - f["peak_temperature_C"]["b"]) / f["peak_temperature_C"]["a"]) < 1e-12
+    assert rel(win.bounds.energy_density_min_J_mm2,
+               math.exp((T - f["depth_mm"].b) / f["depth_mm"].a)) < 1e-12
+    assert rel(win.bounds.energy_density_max_J_mm2,
+               (588.07 - f["peak_temperature_C"].b) / f["peak_temperature_C"].a) < 1e-12
     # the published melt pools: 0.0111 J/mm2 melts d = 0.15 > t and 0.0208 overheats (618 C)
-    assert 0.0067 < win["window"]["energy_density_min_J_mm2"] < 0.0111
-    assert 0.0111 < win["window"]["energy_density_max_J_mm2"] < 0.0208
+    assert 0.0067 < win.bounds.energy_density_min_J_mm2 < 0.0111
+    assert 0.0111 < win.bounds.energy_density_max_J_mm2 < 0.0208
     out = tmp_path / "window.json"
     write_json(out, win)
     back = load_window(out)
-    assert back["contour"]["beam_offset_mm"] == pytest.approx(win["contour"]["beam_offset_mm"], rel=1e-15)
+    assert back.contour.beam_offset_mm == pytest.approx(win.contour.beam_offset_mm, rel=1e-15)
 
 
 def test_load_window_rejects_malformed(tmp_path):
@@ -316,8 +316,8 @@ def test_write_window_outputs(tmp_path):
     paths = write_window_outputs(rows, win, tmp_path / "out")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["fits.png", "window.json", "window.png"]
     assert _is_png(paths["window_png"]) and _is_png(paths["fits_png"])
-    assert load_window(paths["window_json"])["interior"]["max_hatch_mm"] == pytest.approx(
-        win["interior"]["max_hatch_mm"], rel=1e-15)
+    assert load_window(paths["window_json"]).interior.max_hatch_mm == pytest.approx(
+        win.interior.max_hatch_mm, rel=1e-15)
 
 
 def test_user_material_file_is_recorded(tmp_path):
@@ -326,9 +326,9 @@ def test_user_material_file_is_recorded(tmp_path):
     mat.write_text(text.replace('key = "peek"', 'key = "mine"').replace("decomposition_C = 588.07",
                                                                         "decomposition_C = 560.0"))
     win = window_from_melt_pools(synthetic_rows(), layer_thickness_mm=T, material=str(mat))
-    assert win["material"] == "mine" and win["material_file"] == str(mat.resolve())
-    assert win["ssr_C"] == [383.5, 560.0]
-    assert rel(win["window"]["energy_density_max_J_mm2"], (560.0 - 350.0) / 12000.0) < 1e-9
+    assert win.material == "mine" and win.material_file == str(mat.resolve())
+    assert win.ssr_C == [383.5, 560.0]
+    assert rel(win.bounds.energy_density_max_J_mm2, (560.0 - 350.0) / 12000.0) < 1e-9
 
 
 def test_plots_are_written_atomically(tmp_path):
@@ -356,27 +356,48 @@ def test_risk_window_cuts_the_mean_window_by_the_along_track_fractions():
         r["lack_of_fusion_fraction"] = 0.3 if r["energy_density_J_mm2"] <= E[2] + 1e-12 else 0.0
         r["over_sintering_fraction"] = 0.2 if r["energy_density_J_mm2"] >= E[6] - 1e-12 else 0.01
     win = window_from_melt_pools(rows, layer_thickness_mm=T)
-    risk = win["risk"]
-    assert risk["energy_density_lack_of_fusion_ok_from_J_mm2"] == pytest.approx(E[3])
-    assert risk["energy_density_over_sintering_ok_to_J_mm2"] == pytest.approx(E[5])
+    risk = win.risk
+    assert risk.energy_density_lack_of_fusion_ok_from_J_mm2 == pytest.approx(E[3])
+    assert risk.energy_density_over_sintering_ok_to_J_mm2 == pytest.approx(E[5])
     assert ref["lo"] < E[3] < E[5] < ref["hi"]
-    assert risk["energy_density_min_J_mm2"] == pytest.approx(E[3])
-    assert risk["energy_density_max_J_mm2"] == pytest.approx(E[5])
-    assert not risk["empty"] and not risk["contour_inside"]   # the contour sits at the mean window's top
+    assert risk.energy_density_min_J_mm2 == pytest.approx(E[3])
+    assert risk.energy_density_max_J_mm2 == pytest.approx(E[5])
+    assert not risk.empty and not risk.contour_inside   # the contour sits at the mean window's top
     # a stricter allowance: nothing is safe; rows without fractions give no risk block
-    assert risk_window(rows, win, max_over_sintering=0.001)["empty"]
-    assert "risk" not in window_from_melt_pools(synthetic_rows(E=E), layer_thickness_mm=T)
+    assert risk_window(rows, win, max_over_sintering=0.001).empty
+    assert window_from_melt_pools(synthetic_rows(E=E), layer_thickness_mm=T).risk is None
 
 
 def test_window_without_interior_point_is_kept_when_asked():
     """d = 1.5 t beyond the SSR: strict mode raises; the sintering stage keeps the window
     and the contour and flags the interior (and validate still reads it)."""
-    from pbfwindow.sintering.window import check_window
+    from pbfwindow.sintering.window import as_window
     fits = fit_melt_pools(synthetic_rows(T_lin=(20000.0, 350.0)))
     ref = analytic(T_lin=(20000.0, 350.0))
     win = derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.003, 0.03), require_interior=False)
-    assert win["interior"]["feasible"] is False and "outside the SSR" in win["interior"]["reason"]
-    assert rel(win["interior"]["energy_density_J_mm2"], ref["Ei"]) < 1e-9
-    assert rel(win["window"]["energy_density_max_J_mm2"], ref["EThi"]) < 1e-9
-    assert win["contour"]["beam_offset_mm"] > 0
-    assert check_window(json.loads(json.dumps(win)))["interior"]["feasible"] is False
+    assert win.interior.feasible is False and "outside the SSR" in win.interior.reason
+    assert rel(win.interior.energy_density_J_mm2, ref["Ei"]) < 1e-9
+    assert rel(win.bounds.energy_density_max_J_mm2, ref["EThi"]) < 1e-9
+    assert win.contour.beam_offset_mm > 0
+    assert as_window(json.loads(json.dumps(win.model_dump()))).interior.feasible is False
+
+
+def test_window_json_round_trip_older_key_and_finite_numbers():
+    """window.json is the LaserWindow's model_dump; the key "window" of older files is read
+    as bounds; a non-finite number anywhere is refused, naming its field."""
+    from pbfwindow.sintering.window import as_window
+    win = window_from_melt_pools(synthetic_rows(), layer_thickness_mm=T, power_max_W=40.0, speed_max_mm_s=5000.0)
+    data = json.loads(json.dumps(win.model_dump()))
+    assert as_window(data) == win
+    older = dict(data)
+    older["window"] = older.pop("bounds")
+    assert as_window(older) == win
+    for section, key in (("contour", "melt_width_mm"), ("bounds", "energy_density_max_J_mm2"),
+                         ("fits", "depth_mm")):
+        bad = json.loads(json.dumps(data))
+        if section == "fits":
+            bad["fits"]["depth_mm"]["a"] = float("nan")
+        else:
+            bad[section][key] = float("inf")
+        with pytest.raises(InputError, match=f"{section}.{key}"):
+            as_window(bad)

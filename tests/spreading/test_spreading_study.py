@@ -28,7 +28,7 @@ def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loos
     kw = dict(design="thickness", seeds=2, speeds_m_s=[0.4], thicknesses_mm=[0.15, 0.2], case=tiny_case,
               criteria=loose_criteria, out_dir=tmp_path, scheduler=None, progress=False)
     res = run_spreading_study(coarse_material, **kw)
-    assert len(res["rows"]) == 4 and not res["failed"]
+    assert len(res.rows) == 4 and not res.failed
     rows = list(csv.DictReader(open(tmp_path / "spreading.csv")))
     assert list(rows[0]) == ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
                              "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
@@ -42,14 +42,14 @@ def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loos
     assert w["criteria"]["max_bare_fraction"] == 1.0
     assert (tmp_path / "spreading_density_vs_thickness.png").is_file()
     from pbfwindow.spreading.study import current_row
-    stale = dict(res["rows"][0], analysis_version=1, density_mean_g_cm3=0.0)
+    stale = dict(res.rows[0], analysis_version=1, density_mean_g_cm3=0.0)
     stale.pop("time_step_s")
     fresh = current_row(stale)      # an older analysis is redone from layer.npz, DEM is not
-    assert fresh["density_mean_g_cm3"] == res["rows"][0]["density_mean_g_cm3"]
-    assert fresh["time_step_s"] == res["rows"][0]["time_step_s"]
+    assert fresh["density_mean_g_cm3"] == res.rows[0]["density_mean_g_cm3"]
+    assert fresh["time_step_s"] == res.rows[0]["time_step_s"]
     again = run_spreading_study(coarse_material, **kw)
-    assert again["reused"] == 4
-    assert [r["density_mean_g_cm3"] for r in again["rows"]] == [r["density_mean_g_cm3"] for r in res["rows"]]
+    assert again.reused == 4
+    assert [r["density_mean_g_cm3"] for r in again.rows] == [r["density_mean_g_cm3"] for r in res.rows]
 
 
 def test_no_acceptable_point_is_reported(tmp_path, coarse_material, tiny_case):
@@ -57,8 +57,8 @@ def test_no_acceptable_point_is_reported(tmp_path, coarse_material, tiny_case):
                               thicknesses_mm=[0.15], case=tiny_case, out_dir=tmp_path, scheduler=None,
                               criteria={"max_bare_fraction": 0.0, "sq_max_fraction_of_d50": 0.01},
                               progress=False)
-    assert res["window"]["optimal_thickness_mm"] is None
-    assert "fails" in res["window"]["reason"]
+    assert res.window.optimal_thickness_mm is None
+    assert "fails" in res.window.reason
 
 
 def test_killed_study_resumes(tmp_path, coarse_material, tiny_case):
@@ -92,13 +92,13 @@ def test_two_dask_workers(tmp_path, coarse_material, tiny_case, loose_criteria):
     res = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
                               thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria, out_dir=tmp_path,
                               scheduler="local", workers=2, progress=False)
-    assert len(res["rows"]) == 2 and not res["failed"]
+    assert len(res.rows) == 2 and not res.failed
     local = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
                                 thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria,
                                 out_dir=tmp_path / "inproc", scheduler=None, progress=False)
     # the same inputs give the same layers whether run on Dask workers or in process
-    assert [r["density_mean_g_cm3"] for r in res["rows"]] == pytest.approx(
-        [r["density_mean_g_cm3"] for r in local["rows"]], rel=1e-9)
+    assert [r["density_mean_g_cm3"] for r in res.rows] == pytest.approx(
+        [r["density_mean_g_cm3"] for r in local.rows], rel=1e-9)
 
 
 def test_blow_up_is_retried_at_half_the_step_then_reported(tmp_path, monkeypatch, coarse_material, tiny_case):

@@ -50,42 +50,42 @@ def test_default_criteria_give_the_known_optimal_thickness():
     w = spreading_window(table())
     # plateau at u = 0.2 is rho(0.2, 0.15) = 0.44933; 95 % of it = 0.42687:
     # t = 0.11 gives 0.41321 (fails), t = 0.12 gives 0.43647 (passes)
-    assert w["optimal_thickness_mm"] == pytest.approx(0.12)
-    assert w["speed_m_s"] == pytest.approx(0.2)
-    assert w["density_mean_g_cm3"] == pytest.approx(rho(0.2, 0.12), rel=1e-12)
-    assert w["packing_fraction"] == pytest.approx(rho(0.2, 0.12) / 1.3, rel=1e-12)
+    assert w.optimal_thickness_mm == pytest.approx(0.12)
+    assert w.speed_m_s == pytest.approx(0.2)
+    assert w.density_mean_g_cm3 == pytest.approx(rho(0.2, 0.12), rel=1e-12)
+    assert w.packing_fraction == pytest.approx(rho(0.2, 0.12) / 1.3, rel=1e-12)
     # speed study points (t = 0.12) are compared with the best point: only u = 0.1 passes
-    assert sorted(map(tuple, w["acceptable"])) == [(0.1, 0.12), (0.2, 0.12), (0.2, 0.13),
+    assert sorted(map(tuple, w.acceptable)) == [(0.1, 0.12), (0.2, 0.12), (0.2, 0.13),
                                                    (0.2, 0.14), (0.2, 0.15)]
-    assert w["criteria"]["d50_um"] == pytest.approx(46.702)          # from the material
-    assert w["reason"] is None
-    json.dumps({k: v for k, v in w.items()})                          # JSON-able
+    assert w.criteria.d50_um == pytest.approx(46.702)          # from the material
+    assert w.reason is None
+    json.dumps(w.model_dump())                                        # JSON-able
 
 
 def test_criteria_move_the_optimum():
     loose = spreading_window(table(), {"density_tolerance_fraction": 0.10})
-    assert loose["optimal_thickness_mm"] == pytest.approx(0.11)   # 0.41321 >= 0.9 * 0.44933
+    assert loose.optimal_thickness_mm == pytest.approx(0.11)   # 0.41321 >= 0.9 * 0.44933
     # rough thin layers: Sq 31 um > t/4 (30 um at t = 0.12) below t = 0.13
     rough = spreading_window(table(sq=lambda u, t: 31.0 if t < 0.125 else 12.0))
-    assert rough["optimal_thickness_mm"] == pytest.approx(0.13)
-    assert rough["points"][0]["surface_sq_max_um"] == pytest.approx(0.25 * 1e3 * rough["points"][0]["layer_thickness_mm"])
+    assert rough.optimal_thickness_mm == pytest.approx(0.13)
+    assert rough.points[0]["surface_sq_max_um"] == pytest.approx(0.25 * 1e3 * rough.points[0]["layer_thickness_mm"])
     # Sq 25 um passes t/4 at t = 0.12 (30 um) but not the optional D50/2 = 23.35 um
     mild = table(sq=lambda u, t: 25.0 if t < 0.125 else 12.0)
-    assert spreading_window(mild)["optimal_thickness_mm"] == pytest.approx(0.12)
-    assert spreading_window(mild, {"sq_max_fraction_of_d50": 0.5})["optimal_thickness_mm"] == pytest.approx(0.13)
+    assert spreading_window(mild).optimal_thickness_mm == pytest.approx(0.12)
+    assert spreading_window(mild, {"sq_max_fraction_of_d50": 0.5}).optimal_thickness_mm == pytest.approx(0.13)
     assert spreading_window(table(sq=lambda u, t: 99.0), {"sq_max_fraction_of_thickness": None}
-                            )["optimal_thickness_mm"] == pytest.approx(0.12)      # surface check off
+                            ).optimal_thickness_mm == pytest.approx(0.12)      # surface check off
     tap = spreading_window(table(), WindowCriteria(density_reference="tap_density"))
     # 95 % of the tap density 0.4157 = 0.39492: t = 0.11 (0.41321) passes, and its SD
     # 0.017358 is below 1.5 x 0.010135 + 0.005 = 0.020202, so 0.11 is acceptable
-    assert tap["optimal_thickness_mm"] == pytest.approx(0.11)
+    assert tap.optimal_thickness_mm == pytest.approx(0.11)
     # tolerance 4 %: the plateau at u = 0.2 (0.44933) admits t = 0.12 (0.43647 >= 0.43136),
     # the best point overall (u = 0.1, 0.45647) does not (0.43647 < 0.43821), t = 0.13 does
     plateau = spreading_window(table(), {"density_tolerance_fraction": 0.04})
     overall = spreading_window(table(), {"density_tolerance_fraction": 0.04,
                                          "density_reference": "best_overall"})
-    assert plateau["optimal_thickness_mm"] == pytest.approx(0.12)
-    assert overall["optimal_thickness_mm"] == pytest.approx(0.13)
+    assert plateau.optimal_thickness_mm == pytest.approx(0.12)
+    assert overall.optimal_thickness_mm == pytest.approx(0.13)
 
 
 def test_bare_patches_not_see_through_gaps_are_the_defect():
@@ -93,12 +93,12 @@ def test_bare_patches_not_see_through_gaps_are_the_defect():
     for r in rows:
         r["bare_patch_fraction"] = 0.03 if r["layer_thickness_mm"] < 0.135 else 0.0
     w = spreading_window(rows)
-    assert w["optimal_thickness_mm"] == pytest.approx(0.14)   # the patches decide, by default
-    assert spreading_window(rows, {"max_bare_patch_fraction": None})["optimal_thickness_mm"] == pytest.approx(0.12)
+    assert w.optimal_thickness_mm == pytest.approx(0.14)   # the patches decide, by default
+    assert spreading_window(rows, {"max_bare_patch_fraction": None}).optimal_thickness_mm == pytest.approx(0.12)
     strict = spreading_window(rows, {"max_bare_fraction": 0.01})   # see-through counted too: nothing passes
-    assert strict["optimal_thickness_mm"] is None and "bare" in strict["reason"]
+    assert strict.optimal_thickness_mm is None and "bare" in strict.reason
     # a table without the patch column is judged on what it has
-    assert spreading_window(table(bare=lambda u, t: 0.05))["optimal_thickness_mm"] == pytest.approx(0.12)
+    assert spreading_window(table(bare=lambda u, t: 0.05)).optimal_thickness_mm == pytest.approx(0.12)
 
 
 def test_uniformity_criterion():
@@ -106,8 +106,8 @@ def test_uniformity_criterion():
                                         "density_tolerance_fraction": 0.5})
     # best SD at u = 0.2 is 0.01 + 0.02 e^-5 = 0.010135, limit 0.011135:
     # t = 0.12 has SD 0.012707 (fails), t = 0.13 has 0.010996 (passes)
-    assert strict["optimal_thickness_mm"] == pytest.approx(0.13)
-    assert [0.2, 0.12] not in strict["acceptable"]
+    assert strict.optimal_thickness_mm == pytest.approx(0.13)
+    assert [0.2, 0.12] not in strict.acceptable
 
 
 def test_no_point_passes_gives_none_and_a_reason():
@@ -115,16 +115,16 @@ def test_no_point_passes_gives_none_and_a_reason():
     for r in rows:
         r["bare_patch_fraction"] = 0.05
     w = spreading_window(rows)
-    assert w["optimal_thickness_mm"] is None and w["acceptable"] == []
-    assert w["packing_fraction"] is None and w["density_mean_g_cm3"] is None
-    assert "bare" in w["reason"]
+    assert w.optimal_thickness_mm is None and w.acceptable == []
+    assert w.packing_fraction is None and w.density_mean_g_cm3 is None
+    assert "bare" in w.reason
 
 
 def test_chosen_speed_and_bad_input():
     w = spreading_window(table(), speed_m_s=0.1)
-    assert w["speed_m_s"] == 0.1 and w["optimal_thickness_mm"] == pytest.approx(0.12)
+    assert w.speed_m_s == 0.1 and w.optimal_thickness_mm == pytest.approx(0.12)
     w3 = spreading_window(table(), speed_m_s=0.3)
-    assert w3["optimal_thickness_mm"] is None and "u = 0.3" in w3["reason"]
+    assert w3.optimal_thickness_mm is None and "u = 0.3" in w3.reason
     with pytest.raises(InputError):
         spreading_window(table(), speed_m_s=0.25)
     with pytest.raises(InputError):
@@ -142,8 +142,8 @@ def test_chosen_speed_and_bad_input():
         aggregate_seeds(bad[1:])
     with pytest.raises(InputError):                                   # no D50 known for a D50 bound
         spreading_window(table(mat="my-powder"), {"sq_max_fraction_of_d50": 0.5})
-    assert spreading_window(table(mat="my-powder"))["optimal_thickness_mm"] == 0.12   # t/4 needs no D50
-    assert spreading_window(table(mat="my-powder"), {"d50_um": 40})["optimal_thickness_mm"] == 0.12
+    assert spreading_window(table(mat="my-powder")).optimal_thickness_mm == 0.12   # t/4 needs no D50
+    assert spreading_window(table(mat="my-powder"), {"d50_um": 40}).optimal_thickness_mm == 0.12
 
 
 def test_report_files_and_csv_round_trip(tmp_path):

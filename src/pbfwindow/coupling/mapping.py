@@ -257,5 +257,5 @@ def sinter_on_layer(material, layer, *, smoothing_m: float | None = None, settin
     """
     bed = LayerBed.load(layer, smoothing_m)
     s = settings or SinterSettings()
-    s = SinterSettings(**dict(s.to_dict(), layer_thickness_m=bed.layer_thickness_m))
+    s = SinterSettings(**dict(s.model_dump(), layer_thickness_m=bed.layer_thickness_m))
     return run_sinter(material, settings=s, bed=bed, **run)

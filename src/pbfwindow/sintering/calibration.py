@@ -88,7 +88,7 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *, fit_a
     return {"material": material.key, "attenuation_per_m": beta, "absorptivity": A,
             "fit_absorptivity": fit_absorptivity, "penetration_depth_mm": 1e3 / beta,
             "rms_relative_residual": float(np.sqrt(np.mean(sol.fun ** 2))),
-            "model_evaluations": len(evals), "settings": s.to_dict(), "rows": rows, "warning": warn}
+            "model_evaluations": len(evals), "settings": s.model_dump(), "rows": rows, "warning": warn}
 
 
 def apply_calibration(material: Material, calibration: dict) -> Material:

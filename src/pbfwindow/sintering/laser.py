@@ -14,13 +14,33 @@ Units are the process engineer's: mm, mm/s, W, J/mm^2.
 from __future__ import annotations
 
 import numpy as np
+from pydantic import model_validator
 
 from ..errors import InputError, require_positive
+from ..schema import Number, Record
 
 SPOT_DIAMETER_MM = 0.6            # METHOD 3.2: Phi = 0.6 mm
 
+
+class MachineLimits(Record):
+    """Laser power and scan speed limits of the machine; None: no limit."""
+
+    power_min_W: Number(gt=0, optional=True) = None
+    power_max_W: Number(gt=0, optional=True) = None
+    speed_min_mm_s: Number(gt=0, optional=True) = None
+    speed_max_mm_s: Number(gt=0, optional=True) = None
+
+    @model_validator(mode="after")
+    def _min_below_max(self):
+        for lo, hi in (("power_min_W", "power_max_W"), ("speed_min_mm_s", "speed_max_mm_s")):
+            a, b = getattr(self, lo), getattr(self, hi)
+            if a is not None and b is not None and not a < b:
+                raise InputError(lo, a, f"must be below {hi} = {b}")
+        return self
+
+
 #: Default machine limits (a 50 W CO2 polymer machine); set your own with the CLI flags.
-DEFAULT_MACHINE = {"power_min_W": 1.0, "power_max_W": 50.0, "speed_min_mm_s": 500.0, "speed_max_mm_s": 5000.0}
+DEFAULT_MACHINE = MachineLimits(power_min_W=1.0, power_max_W=50.0, speed_min_mm_s=500.0, speed_max_mm_s=5000.0)
 
 
 def spot_radius_m(spot_diameter_mm: float) -> float:
@@ -51,19 +71,6 @@ def _scalar(x):
     return float(a) if a.ndim == 0 else a.tolist()
 
 
-def machine_limits(power_min_W=None, power_max_W=None, speed_min_mm_s=None, speed_max_mm_s=None) -> dict:
-    """The machine limits, checked: each None (no limit) or a finite number > 0, min < max."""
-    lim = {"power_min_W": power_min_W, "power_max_W": power_max_W,
-           "speed_min_mm_s": speed_min_mm_s, "speed_max_mm_s": speed_max_mm_s}
-    for k, v in lim.items():
-        if v is not None:
-            lim[k] = require_positive(k, v)
-    for lo, hi in (("power_min_W", "power_max_W"), ("speed_min_mm_s", "speed_max_mm_s")):
-        if lim[lo] is not None and lim[hi] is not None and not lim[lo] < lim[hi]:
-            raise InputError(lo, lim[lo], f"must be below {hi} = {lim[hi]}")
-    return lim
-
-
 def operating_point(energy_density_J_mm2: float, *, spot_diameter_mm: float = SPOT_DIAMETER_MM,
                     power_min_W=None, power_max_W=None, speed_min_mm_s=None,
                     speed_max_mm_s=None, what: str = "operating point") -> dict | None:
@@ -75,22 +82,23 @@ def operating_point(energy_density_J_mm2: float, *, spot_diameter_mm: float = SP
     """
     e = require_positive(f"{what} energy_density_J_mm2", energy_density_J_mm2)
     phi = require_positive("spot_diameter_mm", spot_diameter_mm)
-    lim = machine_limits(power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s)
+    lim = MachineLimits(power_min_W=power_min_W, power_max_W=power_max_W,
+                        speed_min_mm_s=speed_min_mm_s, speed_max_mm_s=speed_max_mm_s)
     caps = {}
-    if lim["speed_max_mm_s"] is not None:
-        caps["speed_max_mm_s"] = lim["speed_max_mm_s"]
-    if lim["power_max_W"] is not None:
-        caps["power_max_W"] = lim["power_max_W"] / (e * phi)
+    if lim.speed_max_mm_s is not None:
+        caps["speed_max_mm_s"] = lim.speed_max_mm_s
+    if lim.power_max_W is not None:
+        caps["power_max_W"] = lim.power_max_W / (e * phi)
     if not caps:
         return None
     limited_by = min(caps, key=caps.get)
     v = caps[limited_by]
-    floors = {"speed_min_mm_s": lim["speed_min_mm_s"] or 0.0,
-              "power_min_W": (lim["power_min_W"] or 0.0) / (e * phi)}
+    floors = {"speed_min_mm_s": lim.speed_min_mm_s or 0.0,
+              "power_min_W": (lim.power_min_W or 0.0) / (e * phi)}
     v_floor = max(floors.values())
     if v < v_floor * (1.0 - 1e-12):
         raise InputError(f"{what} energy_density_J_mm2", e,
                          f"is out of reach of the machine: it needs {v_floor:.6g} mm/s "
                          f"({max(floors, key=floors.get)}) but {limited_by} allows at most "
-                         f"{v:.6g} mm/s (limits {lim})")
+                         f"{v:.6g} mm/s (limits {lim.model_dump()})")
     return {"power_W": e * phi * v, "speed_mm_s": v, "limited_by": limited_by}

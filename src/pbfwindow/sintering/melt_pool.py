@@ -16,21 +16,29 @@ resolved below the mesh size:
   threshold (default melt onset, 351 C): (w_outer - w) / 2;
 * T_max: the peak temperature in the section.
 Values are averaged over the steady sections; their min, max and SD are kept
-(the along-track spread matters on heterogeneous beds), and, given the layer
-thickness t, the shares of the steady track with d < t (lack of fusion) and
-d > 2 t (over-sintering).
+(the variation along the track matters on heterogeneous beds), and, given the
+layer thickness t, the shares of the steady track with d < t (lack of fusion)
+and d > 2 t (over-sintering).
 Melt pool length: the extent along the track, on the top surface centreline, of
 material above the melt end at the moment the spot passes mid-track.
+
+`MeltPoolRow` is one row of a melt-pool table (melt_pools.csv, the sweep's result,
+the input of the laser window): the track's (P, v), E_P and pool in mm and C.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
+from typing import Optional
 
 import numpy as np
+from pydantic import ConfigDict, Field, ValidationInfo, field_validator
+from pydantic_core import PydanticCustomError
 
 from ..errors import InputError
-from .laser import energy_density_J_mm2
+from ..schema import Cell, Number, Record
+from .laser import SPOT_DIAMETER_MM, energy_density_J_mm2
 from .thermal.solver import ThermalResult
 
 #: The columns of a melt-pool table that the laser window fits (METHOD 4); a table read
@@ -41,6 +49,8 @@ MELT_POOL_COLUMNS = ("power_W", "speed_mm_s", "energy_density_J_mm2", "width_mm"
 MELT_POOLS_CSV_COLUMNS = MELT_POOL_COLUMNS + (
     "length_mm", "depth_sd_mm", "width_sd_mm", "depth_min_mm", "depth_max_mm", "width_min_mm",
     "width_max_mm", "lack_of_fusion_fraction", "over_sintering_fraction", "nodes", "time_steps", "wall_s")
+# a given energy_density_J_mm2 may differ from P / (Phi v) by rounding, not more
+E_CONSISTENCY_RTOL = 0.05
 
 
 def _run_extent(coord: np.ndarray, f: np.ndarray, level: float, centre: int):
@@ -164,15 +174,81 @@ def melt_pool_metrics(res: ThermalResult, *, segment: int = 0, melt_C: float | N
                     lack_of_fusion_fraction=lof, over_sintering_fraction=ovs)
 
 
-def melt_pool_row(power_W, speed_mm_s, mp: MeltPool, spot_diameter_mm: float) -> dict:
-    """The melt-pool table row of one track (units of the table: mm, W, mm/s, J/mm^2)."""
-    return {"power_W": float(power_W), "speed_mm_s": float(speed_mm_s),
-            "energy_density_J_mm2": energy_density_J_mm2(power_W, speed_mm_s, spot_diameter_mm),
-            "width_mm": mp.width_m * 1e3, "depth_mm": mp.depth_m * 1e3,
-            "peak_temperature_C": mp.peak_temperature_C, "haz_mm": mp.haz_m * 1e3,
-            "length_mm": mp.length_m * 1e3, "depth_sd_mm": mp.depth_sd_m * 1e3,
-            "width_sd_mm": mp.width_sd_m * 1e3,
-            "depth_min_mm": mp.depth_min_m * 1e3, "depth_max_mm": mp.depth_max_m * 1e3,
-            "width_min_mm": mp.width_min_m * 1e3, "width_max_mm": mp.width_max_m * 1e3,
-            "lack_of_fusion_fraction": mp.lack_of_fusion_fraction,
-            "over_sintering_fraction": mp.over_sintering_fraction}
+class MeltPoolRow(Record):
+    """One row of a melt-pool table: a track's (P, v), E_P and melt pool (mm, C).
+
+    A table read from a file may leave energy_density_J_mm2 empty (it is then
+    P / (Phi v), Phi from the validation context "spot_diameter_mm", default 0.6 mm;
+    a given one must agree with it within 5 %) and haz_mm empty (no HAZ).  The other
+    fields are the sweep's: the pool's variation along the track, the fractions not
+    fused through / over-sintered, and the track's cost.  Other columns are ignored.
+    """
+
+    model_config = ConfigDict(extra="ignore")
+
+    power_W: Number(gt=0)
+    speed_mm_s: Number(gt=0)
+    energy_density_J_mm2: Cell(gt=0) = Field(None, validate_default=True)
+    width_mm: Number(ge=0)
+    depth_mm: Number(ge=0)
+    peak_temperature_C: Number()
+    haz_mm: Cell(ge=0) = None
+    length_mm: Cell(ge=0) = None
+    depth_sd_mm: Cell(ge=0) = None
+    width_sd_mm: Cell(ge=0) = None
+    depth_min_mm: Cell(ge=0) = None
+    depth_max_mm: Cell(ge=0) = None
+    width_min_mm: Cell(ge=0) = None
+    width_max_mm: Cell(ge=0) = None
+    lack_of_fusion_fraction: Cell(ge=0, le=1) = None
+    over_sintering_fraction: Cell(ge=0, le=1) = None
+    nodes: Optional[int] = None
+    time_steps: Optional[int] = None
+    wall_s: Cell(ge=0) = None
+    energy_imbalance: Cell() = None
+
+    @field_validator("energy_density_J_mm2", mode="after")
+    @classmethod
+    def _energy_density_of_P_and_v(cls, e, info: ValidationInfo):
+        p, v = info.data.get("power_W"), info.data.get("speed_mm_s")
+        if p is None or v is None:           # their own errors are the ones to report
+            return e
+        phi = (info.context or {}).get("spot_diameter_mm", SPOT_DIAMETER_MM)
+        e_pv = energy_density_J_mm2(p, v, phi)
+        if e is None:
+            return e_pv
+        if abs(e - e_pv) > E_CONSISTENCY_RTOL * e_pv:
+            raise PydanticCustomError(
+                "energy_density", "must equal power_W / (spot_diameter_mm * speed_mm_s) = {e:.6g} "
+                "within {tol:.0%} (spot diameter {phi} mm)", {"e": e_pv, "tol": E_CONSISTENCY_RTOL, "phi": phi})
+        return e
+
+
+def melt_pool_rows(rows, spot_diameter_mm: float = SPOT_DIAMETER_MM) -> list[MeltPoolRow]:
+    """A melt-pool table (mappings or MeltPoolRows) as checked rows, E_P filled in from P, v."""
+    if isinstance(rows, Mapping) or not isinstance(rows, Sequence) or isinstance(rows, (str, bytes)):
+        raise InputError("melt pool rows", type(rows).__name__, "must be a list of row mappings")
+    ctx = {"spot_diameter_mm": spot_diameter_mm}
+    out = []
+    for i, row in enumerate(rows):
+        data = row.model_dump() if isinstance(row, MeltPoolRow) else row
+        if not isinstance(data, Mapping):
+            raise InputError(f"melt pool row {i}", row, "must be a mapping of column -> value")
+        out.append(MeltPoolRow.model_validate(data, where=f"melt pool row {i} column ", context=ctx))
+    return out
+
+
+def melt_pool_row(power_W, speed_mm_s, mp: MeltPool, spot_diameter_mm: float, **cost) -> MeltPoolRow:
+    """The melt-pool table row of one track (units of the table: mm, W, mm/s, J/mm^2);
+    `cost`: nodes, time_steps, wall_s, energy_imbalance of its thermal run."""
+    data = dict(
+        power_W=float(power_W), speed_mm_s=float(speed_mm_s),
+        energy_density_J_mm2=energy_density_J_mm2(power_W, speed_mm_s, spot_diameter_mm),
+        width_mm=mp.width_m * 1e3, depth_mm=mp.depth_m * 1e3,
+        peak_temperature_C=mp.peak_temperature_C, haz_mm=mp.haz_m * 1e3,
+        length_mm=mp.length_m * 1e3, depth_sd_mm=mp.depth_sd_m * 1e3, width_sd_mm=mp.width_sd_m * 1e3,
+        depth_min_mm=mp.depth_min_m * 1e3, depth_max_mm=mp.depth_max_m * 1e3,
+        width_min_mm=mp.width_min_m * 1e3, width_max_mm=mp.width_max_m * 1e3,
+        lack_of_fusion_fraction=mp.lack_of_fusion_fraction, over_sintering_fraction=mp.over_sintering_fraction,
+        **cost)
+    return MeltPoolRow.model_validate(data, context={"spot_diameter_mm": spot_diameter_mm})

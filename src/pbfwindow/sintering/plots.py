@@ -14,12 +14,7 @@ from ..io import inside, write_json
 from ..io import out_dir as make_out_dir
 from ..plotting import Figure, save_png
 from .laser import SPOT_DIAMETER_MM
-from .window import (
-    FIT_FORMS,
-    check_window,
-    fit_value,
-    melt_pool_arrays,
-)
+from .window import FIT_FORMS, Fit, LaserWindow, as_window, fit_value, melt_pool_arrays
 
 _LINE_STYLE = {
     "depth_min": ("d = t", "tab:blue", "-"),
@@ -30,30 +25,30 @@ _LINE_STYLE = {
 }
 
 
-def _limits(window: Mapping, power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s) -> dict:
+def _limits(window: LaserWindow, power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s) -> dict:
     given = {"power_min_W": power_min_W, "power_max_W": power_max_W,
              "speed_min_mm_s": speed_min_mm_s, "speed_max_mm_s": speed_max_mm_s}
-    stored = window.get("machine") or {}
+    stored = window.machine.model_dump() if window.machine is not None else {}
     return {k: (v if v is not None else stored.get(k)) for k, v in given.items()}
 
 
-def plot_window(window: Mapping, path, *, power_min_W=None, power_max_W=None, speed_min_mm_s=None,
+def plot_window(window: LaserWindow | Mapping, path, *, power_min_W=None, power_max_W=None, speed_min_mm_s=None,
                 speed_max_mm_s=None, specimens: Sequence[Mapping] | None = None,
                 title: str | None = None) -> Path:
     """The window in the (scan speed mm/s, power W) plane.
 
     Lines of constant E_P (P = E_P Phi v) for d = t, 1.5t, 2t and the T_max bounds,
     the window shaded (darker where the machine limits allow it), the limits drawn
-    (default: those stored in window["machine"]), the contour and interior operating
+    (default: the window's machine limits), the contour and interior operating
     points marked.  `specimens`: optional mappings with label, speed_mm_s, power_W.
     """
-    window = check_window(window)
-    phi = float(window.get("spot_diameter_mm", SPOT_DIAMETER_MM))
+    window = as_window(window)
+    phi = float(window.spot_diameter)
     lim = _limits(window, power_min_W, power_max_W, speed_min_mm_s, speed_max_mm_s)
-    e_min = window["window"]["energy_density_min_J_mm2"]
-    e_max = window["window"]["energy_density_max_J_mm2"]
+    e_min = window.bounds.energy_density_min_J_mm2
+    e_max = window.bounds.energy_density_max_J_mm2
 
-    speeds = [p.get("speed_mm_s") for p in (window["contour"], window["interior"])]
+    speeds = [p.speed_mm_s for p in (window.contour, window.interior)]
     speeds += [s.get("speed_mm_s") for s in (specimens or [])]
     speeds = [float(s) for s in speeds if s is not None]
     if lim["speed_max_mm_s"]:
@@ -82,8 +77,8 @@ def plot_window(window: Mapping, path, *, power_min_W=None, power_max_W=None, sp
     if ok.any() and any(lim.values()):
         ax.fill_between(v, lo_m, hi_m, where=ok, color="tab:green", alpha=0.35, lw=0,
                         label="window within machine limits")
-    for key, c in (window.get("constraints") or {}).items():
-        e = c.get("energy_density_J_mm2")
+    for key, c in (window.constraints or {}).items():
+        e = c.energy_density_J_mm2
         if key not in _LINE_STYLE or not e or e <= 0:
             continue
         lab, col, ls = _LINE_STYLE[key]
@@ -96,10 +91,10 @@ def plot_window(window: Mapping, path, *, power_min_W=None, power_max_W=None, sp
             ax.axvline(lim[k], color="0.3", ls=ls, lw=1.0,
                        label=f"{k.replace('_mm_s', '')} {lim[k]:g} mm/s")
     for name, mk in (("contour", "*"), ("interior", "D")):
-        pt = window[name]
-        if pt.get("speed_mm_s") is not None and pt.get("power_W") is not None:
-            ax.plot(pt["speed_mm_s"], pt["power_W"], mk, color="k", ms=10 if mk == "*" else 6,
-                    label=f"{name}: {pt['power_W']:.3g} W, {pt['speed_mm_s']:.4g} mm/s")
+        pt = getattr(window, name)
+        if pt.speed_mm_s is not None and pt.power_W is not None:
+            ax.plot(pt.speed_mm_s, pt.power_W, mk, color="k", ms=10 if mk == "*" else 6,
+                    label=f"{name}: {pt.power_W:.3g} W, {pt.speed_mm_s:.4g} mm/s")
     for s in specimens or []:
         ax.plot(s["speed_mm_s"], s["power_W"], "o", mfc="none", mec="tab:brown", ms=7)
         ax.annotate(str(s.get("label", "")), (s["speed_mm_s"], s["power_W"]),
@@ -108,7 +103,7 @@ def plot_window(window: Mapping, path, *, power_min_W=None, power_max_W=None, sp
     ax.set_ylim(0.0, p_hi)
     ax.set_xlabel("scan speed v (mm/s)")
     ax.set_ylabel("laser power P (W)")
-    ax.set_title(title or f"Sintering window, layer {window['layer_thickness_mm']:g} mm, "
+    ax.set_title(title or f"Sintering window, layer {window.layer_thickness_mm:g} mm, "
                           f"spot {phi:g} mm")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.grid(alpha=0.3)
@@ -142,10 +137,11 @@ def plot_fits(rows, fits: Mapping, path, *, layer_thickness_mm: float | None = N
         ax.plot(e[shown], y[shown], "o", color="k", ms=5, label="melt pools")
         f = fits.get(q)
         if f is not None:
-            form = f.get("form", FIT_FORMS[q])
+            f = f if isinstance(f, Fit) else Fit.model_validate(f, where=f"fits.{q}.")
+            form = f.form or FIT_FORMS[q]
             eq = "a ln E + b" if form == "log" else "a E + b"
-            ax.plot(ee, fit_value(dict(f, form=form), ee), "-", color="tab:blue",
-                    label=f"{eq}: a={f['a']:.4g}, b={f['b']:.4g}, R²={f['r2']:.4f}")
+            ax.plot(ee, fit_value(f.model_copy(update={"form": form}), ee), "-", color="tab:blue",
+                    label=f"{eq}: a={f.a:.4g}, b={f.b:.4g}, R²={f.r2:.4f}")
         if q == "depth_mm" and layer_thickness_mm:
             for k, ls in ((1.0, ":"), (1.5, "-"), (2.0, ":")):
                 ax.axhline(k * layer_thickness_mm, color="tab:green", ls=ls, lw=1.0,
@@ -183,16 +179,16 @@ def plot_validation(result: Mapping, path) -> Path:
     return save_png(fig, path, dpi=130)
 
 
-def write_window_outputs(rows, window: Mapping, out_dir, *, plots: bool = True) -> dict[str, Path]:
+def write_window_outputs(rows, window: LaserWindow, out_dir, *, plots: bool = True) -> dict[str, Path]:
     """window.json (+ window.png, fits.png) into out_dir, each written atomically;
     the JSON comes last, so its presence means the set is complete."""
+    window = as_window(window)
     root = make_out_dir(out_dir)
     paths = {}
     if plots:
         paths["window_png"] = plot_window(window, inside(root, "window.png"))
-        paths["fits_png"] = plot_fits(rows, window["fits"], inside(root, "fits.png"),
-                                      layer_thickness_mm=window.get("layer_thickness_mm"),
-                                      ssr_C=window.get("ssr_C"),
-                                      spot_diameter_mm=window.get("spot_diameter_mm", SPOT_DIAMETER_MM))
+        paths["fits_png"] = plot_fits(rows, window.fits or {}, inside(root, "fits.png"),
+                                      layer_thickness_mm=window.layer_thickness_mm, ssr_C=window.ssr_C,
+                                      spot_diameter_mm=window.spot_diameter)
     paths["window_json"] = write_json(inside(root, "window.json"), window)
     return paths

@@ -15,24 +15,28 @@ hands its result to pbfwindow.sintering.mechanics.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from collections.abc import Mapping
 from functools import partial
-from typing import Callable, Protocol
+from pathlib import Path
+from typing import Annotated, Callable, Protocol
+
+from pydantic import BaseModel, BeforeValidator, Field
 
 from ..errors import InputError, require_positive
 from ..io import inside, read_csv, write_csv, write_json
 from ..io import out_dir as make_out_dir
 from ..materials import Material, load_material
+from ..schema import Number, Record
 from ..sweep import run_points
-from .mechanics.elastic import ElasticProperties
-from .mechanics.history import MechanicsSettings, mechanics_from_thermal
 from . import laser
 from .laser import DEFAULT_MACHINE, energy_density_J_mm2
-from .melt_pool import MELT_POOLS_CSV_COLUMNS, MeltPool, melt_pool_metrics, melt_pool_row
+from .mechanics.elastic import ElasticProperties
+from .mechanics.history import MechanicsSettings, mechanics_from_thermal
+from .melt_pool import MELT_POOLS_CSV_COLUMNS, MeltPool, MeltPoolRow, melt_pool_metrics, melt_pool_row, melt_pool_rows
 from .thermal import MESH_PRESETS, Beam, BedField, BedProperties, build_mesh, simulate, single_track
 from .thermal.mesh import Mesh
 from .thermal.solver import ThermalResult
-from .window import window_from_melt_pools
+from .window import BedOptics, LaserWindow, window_from_melt_pools
 
 #: Default (P [W], v [mm/s]) points of the sweep (issue 2).
 DEFAULT_POINTS = [(8, 4000), (8, 3000), (12, 3000), (20, 4000), (16, 3000), (20, 3000),
@@ -57,35 +61,23 @@ def parse_mesh(spec) -> tuple[float, float, float]:
     return vals
 
 
-@dataclass
-class SinterSettings:
-    layer_thickness_m: float = 0.13e-3
-    mesh: tuple[float, float, float] = MESH_PRESETS["reference"]
-    spot_radius_m: float = laser.spot_radius_m(laser.SPOT_DIAMETER_MM)
-    track_length_m: float = 2.4e-3
-    porosity: float | None = None          # None: from the material's tap density
-    preheat_C: float | None = None         # None: the material's preheat
-    ambient_C: float | None = None         # None: the preheat (heated build chamber)
-    haz_outer_C: float | None = None       # None: melt onset
-    dT_tol_K: float = 10.0
-    dwell_s: float = 0.0                   # extra cooling time after the scan
+class SinterSettings(Record):
+    """The settings of a track and of a sweep: layer, mesh, spot, track, bed and time stepping."""
 
-    def __post_init__(self):
-        require_positive("layer thickness (m)", self.layer_thickness_m)
-        require_positive("spot radius (m)", self.spot_radius_m)
-        require_positive("track length (m)", self.track_length_m)
-        self.mesh = parse_mesh(self.mesh)
-        if self.porosity is not None and not 0.0 <= self.porosity < 1.0:
-            raise InputError("porosity", self.porosity, "must lie in [0, 1)")
-        if self.dwell_s < 0:
-            raise InputError("dwell (s)", self.dwell_s, "must be >= 0")
+    layer_thickness_m: Number(gt=0) = Field(0.13e-3, title="layer thickness (m)")
+    mesh: Annotated[tuple[float, float, float], BeforeValidator(parse_mesh)] = MESH_PRESETS["reference"]
+    spot_radius_m: Number(gt=0) = Field(laser.spot_radius_m(laser.SPOT_DIAMETER_MM), title="spot radius (m)")
+    track_length_m: Number(gt=0) = Field(2.4e-3, title="track length (m)")
+    porosity: Number(ge=0, lt=1, optional=True) = None     # None: from the material's tap density
+    preheat_C: Number(optional=True) = None                # None: the material's preheat
+    ambient_C: Number(optional=True) = None                # None: the preheat (heated build chamber)
+    haz_outer_C: Number(optional=True) = None              # None: melt onset
+    dT_tol_K: Number(gt=0) = 10.0
+    dwell_s: Number(ge=0) = Field(0.0, title="dwell (s)")  # extra cooling time after the scan
 
     @property
     def spot_diameter_mm(self) -> float:
         return laser.spot_diameter_mm(self.spot_radius_m)
-
-    def to_dict(self):
-        return asdict(self)
 
 
 def beam_of(material: Material, settings: SinterSettings, attenuation_per_m=None, absorptivity=None) -> Beam:
@@ -165,15 +157,14 @@ def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:
     if task.get("vtu_path"):
         from .thermal.vtk import write_vtu   # meshio: imported when VTU files are asked for
         write_vtu(res, task["vtu_path"])
-    row = melt_pool_row(task["power_W"], task["speed_mm_s"], mp, s.spot_diameter_mm)
-    row.update({"nodes": res.mesh.n_nodes, "time_steps": res.steps, "wall_s": res.wall_s,
-                "energy_imbalance": res.energy["relative_imbalance"]})
-    return row
+    row = melt_pool_row(task["power_W"], task["speed_mm_s"], mp, s.spot_diameter_mm, nodes=res.mesh.n_nodes,
+                        time_steps=res.steps, wall_s=res.wall_s, energy_imbalance=res.energy["relative_imbalance"])
+    return row.model_dump()
 
 
 def sinter_sweep(material: Material | str, points=None, settings: SinterSettings | None = None,
                  *, store_dir=None, scheduler: str | None = None, progress: bool = True,
-                 vtu_dir=None, bed: BedBuilder | None = None) -> list[dict]:
+                 vtu_dir=None, bed: BedBuilder | None = None) -> list[MeltPoolRow]:
     """Melt pools of a list of (P [W], v [mm/s]) points, ordered by energy density.
 
     bed: a BedBuilder: every track runs on the bed it builds on that track's mesh (each
@@ -193,7 +184,7 @@ def sinter_sweep(material: Material | str, points=None, settings: SinterSettings
     build_mesh((0.0, s.track_length_m, 0.0, 0.0), s.mesh, beam.spot_radius_m, s.layer_thickness_m,
                beam.attenuation_per_m)
     mat = material.model_dump()
-    tasks = [{"material": mat, "settings": s.to_dict(), "power_W": float(P), "speed_mm_s": float(v)}
+    tasks = [{"material": mat, "settings": s.model_dump(), "power_W": float(P), "speed_mm_s": float(v)}
              for P, v in pts]
     if bed is not None:
         for t in tasks:
@@ -206,7 +197,8 @@ def sinter_sweep(material: Material | str, points=None, settings: SinterSettings
     if out.failed:
         msgs = "; ".join(f"P={t['power_W']} W v={t['speed_mm_s']} mm/s: {e}" for t, e in out.failed)
         raise RuntimeError(f"{len(out.failed)} sweep point(s) failed: {msgs}")
-    return sorted(out.results, key=lambda r: r["energy_density_J_mm2"])
+    rows = melt_pool_rows(out.results, s.spot_diameter_mm)
+    return sorted(rows, key=lambda r: r.energy_density_J_mm2)
 
 
 def read_points(path) -> list[tuple[float, float]]:
@@ -220,24 +212,35 @@ def read_points(path) -> list[tuple[float, float]]:
     return pts
 
 
+class SinteringRun(BaseModel):
+    """The sintering stage's result: the melt pools (ordered by E_P), the laser window,
+    the files written ({name: path}) and the wall time."""
+
+    rows: list[MeltPoolRow]
+    window: LaserWindow
+    files: dict[str, Path] = {}
+    wall_s: float
+
+
 def run_sinter(material: Material | str = "peek", *, points=None, settings: SinterSettings | None = None,
                out_dir=None, machine: dict | None = None, scheduler: str | None = None,
                vtu: bool = False, progress: bool = True, plots: bool = True,
-               mechanics: bool = False, bed: BedBuilder | None = None) -> dict:
+               mechanics: bool = False, bed: BedBuilder | None = None) -> SinteringRun:
     """The sintering stage end to end: sweep -> melt_pools.csv -> window.json + plots.
 
+    machine: limits that replace DEFAULT_MACHINE's (power_min_W, power_max_W,
+    speed_min_mm_s, speed_max_mm_s).
     mechanics: also the thermal stress and distortion of the contour and interior tracks
-    (pbfwindow.sintering.mechanics), stored in window["mechanics"].
+    (pbfwindow.sintering.mechanics), stored in the window's `mechanics`.
     bed: a BedBuilder (e.g. a spread layer mapped onto each track's mesh): the sweep and
     the window on that bed; settings.layer_thickness_m should be the bed's layer
     thickness (pbfwindow.coupling.mapping.sinter_on_layer sees to it).
-    Returns {"rows", "window", "files", "wall_s"}.  Finished tracks are kept in
-    out_dir/points/ so a rerun resumes.
+    Finished tracks are kept in out_dir/points/ so a rerun resumes.
     """
     t0 = time.perf_counter()
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinterSettings()
-    lim = dict(DEFAULT_MACHINE, **(machine or {}))
+    lim = dict(DEFAULT_MACHINE.model_dump(), **(machine or {}))
     root = make_out_dir(out_dir) if out_dir is not None else None
     vtu_dir = inside(root, "vtu") if (vtu and root is not None) else None
     rows = sinter_sweep(material, points, s, store_dir=inside(root, "points") if root else None,
@@ -245,27 +248,28 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     files = {}  # the melt pools are kept even when no window can be derived from them
     if root is not None:
         files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), MELT_POOLS_CSV_COLUMNS,
-                                            [[r[c] for c in MELT_POOLS_CSV_COLUMNS] for r in rows])
+                                            [[getattr(r, c) for c in MELT_POOLS_CSV_COLUMNS] for r in rows])
     # no interior point (d = 1.5 t beyond the SSR) still leaves a window and a contour: kept, flagged
     window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
                                     spot_diameter_mm=s.spot_diameter_mm, require_interior=False, **lim)
-    window["optics"] = {"attenuation_per_m": material.optics.attenuation_per_m,
-                        "absorptivity": material.optics.absorptivity,
-                        "porosity": BedProperties.from_material(material, s.porosity).porosity}
+    optics = BedOptics(attenuation_per_m=material.optics.attenuation_per_m,
+                       absorptivity=material.optics.absorptivity,
+                       porosity=BedProperties.from_material(material, s.porosity).porosity)
+    window = window.model_copy(update={"optics": optics})
     if mechanics:
-        window["mechanics"] = mechanics_for_window(material, window, s,
-                                                   out_dir=inside(root, "mechanics") if root else None)
+        window = window.model_copy(update={"mechanics": mechanics_for_window(
+            material, window, s, out_dir=inside(root, "mechanics") if root else None)})
     if root is not None:
         if vtu_dir is not None:
             files["vtu_dir"] = vtu_dir
         from .plots import write_window_outputs   # matplotlib: imported when the plots are drawn
         files.update(write_window_outputs(rows, window, root, plots=plots))
         files["sinter_json"] = write_json(inside(root, "sinter.json"), {
-            "material": material.key, "settings": s.to_dict(), "machine": lim,
-            "optics": window["optics"], "points": len(rows),
+            "material": material.key, "settings": s.model_dump(), "machine": lim,
+            "optics": optics, "points": len(rows),
             "layer_state": bed.source if bed is not None else None,
             "wall_s": time.perf_counter() - t0})
-    return {"rows": rows, "window": window, "files": files, "wall_s": time.perf_counter() - t0}
+    return SinteringRun(rows=rows, window=window, files=files, wall_s=time.perf_counter() - t0)
 
 
 # ----------------------------------------------------------------------------- stress of the window's tracks
@@ -323,18 +327,20 @@ def run_mechanics_for_track(material: Material | str, power_W: float, speed_mm_s
     return {"summary": rep["after_cooling"], "report": rep, "files": files, "mechanics": tm}
 
 
-def mechanics_for_window(material: Material | str, window: dict, sinter_settings=None,
+def mechanics_for_window(material: Material | str, window: LaserWindow | Mapping, sinter_settings=None,
                          mech: MechanicsSettings | None = None, *, out_dir=None, vtu: bool = True) -> dict:
     """Run `run_mechanics_for_track` at the window's contour and interior operating points.
 
+    window: a LaserWindow, or a mapping with its contour / interior points.
     Returns {"contour": summary, "interior": summary} (a point without power_W /
     speed_mm_s, e.g. outside the machine limits, is skipped); with out_dir writes
     <out_dir>/contour.{json,vtu} and interior.{json,vtu}.
     """
+    points = window.model_dump() if isinstance(window, LaserWindow) else window
     out = {}
     for key in ("contour", "interior"):
-        pt = window.get(key) or {}
-        if "power_W" not in pt or "speed_mm_s" not in pt:
+        pt = points.get(key) or {}
+        if pt.get("power_W") is None or pt.get("speed_mm_s") is None:
             continue
         r = run_mechanics_for_track(material, pt["power_W"], pt["speed_mm_s"], sinter_settings, mech,
                                     out_dir=out_dir, name=key, vtu=vtu)

@@ -19,8 +19,8 @@ import numpy as np
 from ..errors import InputError, require_positive
 from ..io import read_csv
 from ..materials import Material, load_material
-from .laser import SPOT_DIAMETER_MM, energy_density_J_mm2
-from .window import check_window, fit_value, load_window
+from .laser import energy_density_J_mm2
+from .window import LaserWindow, as_window, fit_value, load_window
 
 SPECIMEN_COLUMNS = ("power_W", "speed_mm_s", "hatch_mm", "tensile_MPa_mean", "tensile_MPa_sd")
 DENSITY_PREFIX = "density_g_cm3_"
@@ -89,8 +89,10 @@ def _separation(points: list[dict], key: str):
     return margin > 0.0, margin
 
 
-def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm=None) -> dict:
-    """Compare printed specimens with a window (dict or window.json path).
+def validate_specimens(specimens_csv, window: LaserWindow | Mapping | str | Path, *, material=None,
+                       spot_diameter_mm=None) -> dict:
+    """Compare printed specimens with a window (a LaserWindow, a window.json-shaped mapping
+    or the path of a window.json).
 
     Per point: E_P = P / (Phi v), inside/below/above the window, hatch below the
     window's max hatch, relative density mean and SD (sample SD over the cubes),
@@ -100,10 +102,10 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
     every outside point.  material: key, TOML path or Material giving the solid
     density; default the window's material, else PEEK.
     """
-    win = load_window(window) if isinstance(window, (str, Path)) else check_window(window)
-    win_mat = win.get("material") if isinstance(win.get("material"), str) else None
+    win = load_window(window) if isinstance(window, (str, Path)) else as_window(window)
+    win_mat = win.material
     if material is None:
-        src = win.get("material_file") or win_mat or "peek"
+        src = win.material_file or win_mat or "peek"
         try:
             mat = load_material(src)
         except InputError:
@@ -112,13 +114,12 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
     else:
         mat = material if isinstance(material, Material) else load_material(material)
     phi = require_positive("spot_diameter_mm",
-                           spot_diameter_mm if spot_diameter_mm is not None
-                           else win.get("spot_diameter_mm", SPOT_DIAMETER_MM))
+                           spot_diameter_mm if spot_diameter_mm is not None else win.spot_diameter)
     rho_solid = mat.solid.density_kg_m3 / 1000.0          # g/cm3
-    e_min = win["window"]["energy_density_min_J_mm2"]
-    e_max = win["window"]["energy_density_max_J_mm2"]
-    max_hatch = win["interior"].get("max_hatch_mm")     # None: the window has no interior point
-    fits = win.get("fits") or {}
+    e_min = win.bounds.energy_density_min_J_mm2
+    e_max = win.bounds.energy_density_max_J_mm2
+    max_hatch = win.interior.max_hatch_mm     # None: the window has no interior point
+    fits = win.fits or {}
     warnings = []
     if win_mat and win_mat != mat.key:
         warnings.append(f"the window was derived for material {win_mat!r}, the specimens are "
@@ -138,7 +139,7 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
              "density_g_cm3_mean": float(np.mean(s["densities_g_cm3"])),
              "tensile_MPa_mean": s["tensile_MPa_mean"], "tensile_MPa_sd": s["tensile_MPa_sd"]}
         pred = {q: fit_value(fits[q], e) for q in ("width_mm", "depth_mm", "peak_temperature_C", "haz_mm")
-                if isinstance(fits.get(q), Mapping) and {"a", "b", "form"} <= set(fits[q])}
+                if q in fits and fits[q].form is not None}
         if pred:
             p["predicted"] = pred
         if p["relative_density_mean"] > 1.02:
@@ -148,9 +149,9 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
             warnings.append(f"point {p['point']}: hatch {s['hatch_mm']:g} mm is not below the maximum "
                             f"hatch {max_hatch:.4g} mm: neighbouring tracks do not overlap")
         lt = s["layer_thickness_mm"]
-        if lt is not None and abs(lt - win["layer_thickness_mm"]) > 1e-9 * lt:
+        if lt is not None and abs(lt - win.layer_thickness_mm) > 1e-9 * lt:
             warnings.append(f"point {p['point']}: printed with layer {lt:g} mm but the window is for "
-                            f"{win['layer_thickness_mm']:g} mm")
+                            f"{win.layer_thickness_mm:g} mm")
         points.append(p)
 
     n_in = sum(p["inside_window"] for p in points)
@@ -182,7 +183,7 @@ def validate_specimens(specimens_csv, window, *, material=None, spot_diameter_mm
     }
     return {"specimens_file": str(specimens_csv), "material": mat.key,
             "solid_density_g_cm3": rho_solid, "spot_diameter_mm": phi,
-            "layer_thickness_mm": win["layer_thickness_mm"],
+            "layer_thickness_mm": win.layer_thickness_mm,
             "window": {"energy_density_min_J_mm2": e_min, "energy_density_max_J_mm2": e_max},
             "max_hatch_mm": max_hatch, "points": points, "verdict": verdict, "warnings": warnings}
 

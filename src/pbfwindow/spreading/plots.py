@@ -14,7 +14,7 @@ from ..errors import InputError
 from ..io import inside, write_json
 from ..io import out_dir as make_out_dir
 from ..plotting import Figure, save_png
-from .window import WindowCriteria, aggregate_seeds, check_rows, describe_criteria, spreading_window
+from .window import SpreadingWindow, aggregate_seeds, describe_criteria, spreading_rows, spreading_window
 
 
 def plot_density_trends(points: list[dict], x: str, path) -> str:
@@ -61,9 +61,9 @@ def _edges(vals, default_half):
     return {a: (b, c) for a, b, c in zip(v, lo, hi)}
 
 
-def plot_window(window: dict, path) -> str:
+def plot_window(window: SpreadingWindow, path) -> str:
     """The spreading window in the (speed, thickness) plane: acceptable cells shaded, criteria printed."""
-    pts = window["points"]
+    pts = window.points
     ex = _edges({p["speed_m_s"] for p in pts}, 0.05)
     ey = _edges({p["layer_thickness_mm"] for p in pts}, 0.005)
     fig = Figure(figsize=(7.5, 5.5))
@@ -85,13 +85,12 @@ def plot_window(window: dict, path) -> str:
             ax.annotate(",".join(k[0] for k, v in p["checks"].items() if not v),
                         (p["speed_m_s"], p["layer_thickness_mm"]), textcoords="offset points",
                         xytext=(4, 4), fontsize=7, color="tab:red")
-    if window.get("optimal_thickness_mm") is not None:
-        ax.plot([window["speed_m_s"]], [window["optimal_thickness_mm"]], "*", ms=16, color="gold",
-                mec="k", label=f"optimal t = {window['optimal_thickness_mm']:g} mm")
-    c = window["criteria"]
-    text = describe_criteria(WindowCriteria.model_validate(c)).replace(", ", "\n") + "\n" + (
+    if window.optimal_thickness_mm is not None:
+        ax.plot([window.speed_m_s], [window.optimal_thickness_mm], "*", ms=16, color="gold",
+                mec="k", label=f"optimal t = {window.optimal_thickness_mm:g} mm")
+    text = describe_criteria(window.criteria).replace(", ", "\n") + "\n" + (
             "rejected by: d density, u uniformity, s surface, b bare")
-    if window.get("reason"):
+    if window.reason:
         text += "\nno acceptable point at the chosen speed"
     ax.text(0.02, 0.98, text, transform=ax.transAxes, va="top", fontsize=8,
             bbox=dict(boxstyle="round", fc="white", alpha=0.85))
@@ -101,7 +100,7 @@ def plot_window(window: dict, path) -> str:
     ax.set_ylim(min(ally), max(ally) + 0.35 * (max(ally) - min(ally)))
     ax.set_xlabel("roller speed u (m/s)")
     ax.set_ylabel("layer thickness t (mm)")
-    ax.set_title(f"Spreading window: {window['material']}")
+    ax.set_title(f"Spreading window: {window.material}")
     ax.legend(loc="lower right", fontsize=8)
     return str(save_png(fig, path, dpi=120))
 
@@ -110,10 +109,10 @@ def write_window_report(rows: Iterable[Mapping], out_dir, criteria=None, *, spee
                         material_models: Mapping | None = None) -> dict:
     """Window of every material of the table, its plots and spreading_window.json.
 
-    spreading_window.json is the window dict for a one-material table, else
+    spreading_window.json is the SpreadingWindow of a one-material table, else
     {"windows": {material: window}}.  Returns {name: path}.
     """
-    rows = check_rows(rows)
+    rows = spreading_rows(rows)
     root = make_out_dir(out_dir)
     mats = sorted({r["material"] for r in rows})
     models = dict(material_models or {})

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import numba
+from pydantic import BaseModel
 
 from ..errors import InputError, require_range
 from ..io import inside, read_json, write_csv
@@ -27,6 +29,7 @@ from .lammps.detect import find_lammps
 from .lammps.run import LammpsRunError
 from .lammps.spread import spread_lammps
 from .layer import analyze_layer
+from .window import SpreadingWindow, make_criteria
 
 #: METHOD 2.2: the reference design.
 SPEEDS_M_S = (0.1, 0.2, 0.3, 0.4, 0.5)
@@ -192,12 +195,25 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     return tasks
 
 
+class SpreadingStudyRun(BaseModel):
+    """The spreading study's result: the spreading.csv rows of the finished runs, the
+    spreading window, the failed runs ({case, error}), the files written, the wall
+    time and how many runs came from the store."""
+
+    rows: list[dict[str, Any]]
+    window: SpreadingWindow
+    failed: list[dict[str, Any]] = []
+    files: dict[str, str] = {}
+    wall_s: float
+    reused: int = 0
+
+
 def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: int = 3,
                         speeds_m_s=None, thicknesses_mm=None, case: dict | None = None,
                         criteria: dict | None = None, choose_speed_m_s: float | None = None,
                         out_dir="spreading-out", scheduler: str | None = "local",
                         workers: int | None = None, progress: bool = True, engine: str = "builtin",
-                        lammps: dict | None = None) -> dict:
+                        lammps: dict | None = None) -> SpreadingStudyRun:
     """Run the study and write spreading.csv, the plots and spreading_window.json.
 
     engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
@@ -225,9 +241,9 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
         from .plots import write_window_report   # matplotlib: imported when the plots are drawn
         files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
                                          material_models={mat.key: mat}))
-        window = read_json(files["json"])
+        window = SpreadingWindow.model_validate(read_json(files["json"]))
     else:
-        window = {"material": mat.key, "optimal_thickness_mm": None, "acceptable": [],
-                  "reason": "every spreading run failed", "criteria": criteria or {}}
-    return {"rows": rows, "window": window, "failed": failed, "files": files,
-            "wall_s": time.perf_counter() - t0, "reused": out.reused}
+        window = SpreadingWindow(material=mat.key, criteria=make_criteria(criteria),
+                                 reason="every spreading run failed")
+    return SpreadingStudyRun(rows=rows, window=window, failed=failed, files=files,
+                             wall_s=time.perf_counter() - t0, reused=out.reused)

@@ -29,21 +29,25 @@ The optimal thickness is the smallest acceptable thickness at the chosen speed:
 the given speed_m_s, else the speed with the most thicknesses tested among those
 with an acceptable point (ties: the fastest, the most productive).  When no
 point passes, optimal_thickness_mm is None and `reason` says why.
+
+The rows are checked by `SpreadingRow`; the result is a `SpreadingWindow`
+(spreading_window.json is its model_dump).
 """
 
 from __future__ import annotations
 
 import math
 from collections import defaultdict
-from typing import Iterable, Literal, Mapping, Optional
+from typing import Annotated, Any, Iterable, Literal, Mapping, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 from scipy.special import stdtrit
 
 from ..errors import InputError, from_validation
 from ..io import existing_file, read_csv
 from ..materials import load_material
+from ..schema import Number, Record
 
 KEY_COLUMNS = ("material", "speed_m_s", "layer_thickness_mm", "seed")
 METRIC_COLUMNS = ("density_mean_g_cm3", "density_sd_g_cm3", "packing_fraction",
@@ -94,44 +98,59 @@ def make_criteria(criteria=None, **overrides) -> WindowCriteria:
         raise from_validation(exc, "criteria.") from None
 
 
+class SpreadingRow(Record):
+    """A row of a spreading table (one DEM run): its point, seed and layer metrics, checked;
+    the other columns (bare_patch_fraction, particles, wall_s, ...) pass through."""
+
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)
+
+    material: Annotated[str, BeforeValidator(str)]
+    speed_m_s: Number(gt=0)
+    layer_thickness_mm: Number(gt=0)
+    seed: Any
+    density_mean_g_cm3: Number(ge=0)
+    density_sd_g_cm3: Number(ge=0)
+    packing_fraction: Number(ge=0, lt=1)
+    surface_sq_um: Number(ge=0)
+    bare_fraction: Number(ge=0, le=1)
+
+
+class SpreadingWindow(Record):
+    """The spreading window of one material: spreading_window.json (see the module doc).
+
+    points: the seed aggregates of every tested (speed, thickness) with their limits,
+    checks and verdict (aggregate_seeds keys plus density_min_g_cm3, density_sd_max_g_cm3,
+    surface_sq_max_um, bare_fraction_max, bare_patch_fraction_max, checks, acceptable).
+    """
+
+    model_config = ConfigDict(extra="ignore", allow_inf_nan=False)
+
+    material: str
+    criteria: WindowCriteria
+    acceptable: list[list[float]] = []               # [speed_m_s, layer_thickness_mm] pairs
+    optimal_thickness_mm: Optional[float] = None
+    speed_m_s: Optional[float] = None                # the speed the optimal thickness was chosen at
+    packing_fraction: Optional[float] = None         # of the optimal layer (mean over seeds)
+    density_mean_g_cm3: Optional[float] = None
+    reason: Optional[str] = None                     # why there is no optimal thickness
+    points: list[dict[str, Any]] = []
+
+
 def read_spreading_table(path) -> list[dict]:
-    """Rows of a spreading.csv, checked (see check_rows)."""
+    """Rows of a spreading.csv, checked (see spreading_rows)."""
     p = existing_file(path, "spreading table")
     # material is text: read with the numeric columns only, then check
     rows = read_csv(p, [c for c in KEY_COLUMNS[1:]] + list(METRIC_COLUMNS), what="spreading table")
-    return check_rows(rows)
+    return spreading_rows(rows)
 
 
-def check_rows(rows: Iterable[Mapping]) -> list[dict]:
-    """Validate the rows of a spreading table; returns plain dicts with float metrics."""
+def spreading_rows(rows: Iterable[Mapping]) -> list[dict]:
+    """The rows of a spreading table checked by SpreadingRow, as plain dicts (float metrics)."""
     out = []
     for i, row in enumerate(rows):
         if not isinstance(row, Mapping):
             raise InputError(f"spreading row {i}", type(row).__name__, "must be a mapping of column -> value")
-        missing = [c for c in KEY_COLUMNS + METRIC_COLUMNS if c not in row]
-        if missing:
-            raise InputError(f"spreading row {i}", sorted(row), f"lacks column(s) {missing}")
-        r = dict(row)
-        r["material"] = str(r["material"])
-        for c in ("speed_m_s", "layer_thickness_mm") + METRIC_COLUMNS:
-            try:
-                v = float(r[c])
-            except (TypeError, ValueError):
-                raise InputError(f"spreading row {i} column {c}", r[c], "must be a number") from None
-            if not math.isfinite(v):
-                raise InputError(f"spreading row {i} column {c}", r[c], "must be finite")
-            r[c] = v
-        for c in ("speed_m_s", "layer_thickness_mm"):
-            if not r[c] > 0:
-                raise InputError(f"spreading row {i} column {c}", r[c], "must be > 0")
-        if r["density_mean_g_cm3"] < 0 or r["density_sd_g_cm3"] < 0 or r["surface_sq_um"] < 0:
-            raise InputError(f"spreading row {i}", r, "densities, SD and Sq must be >= 0")
-        if not 0.0 <= r["bare_fraction"] <= 1.0:
-            raise InputError(f"spreading row {i} column bare_fraction", r["bare_fraction"], "must lie in [0, 1]")
-        if not 0.0 <= r["packing_fraction"] < 1.0:
-            raise InputError(f"spreading row {i} column packing_fraction", r["packing_fraction"],
-                             "must lie in [0, 1)")
-        out.append(r)
+        out.append(SpreadingRow.model_validate(row, where=f"spreading row {i} column ").model_dump())
     if not out:
         raise InputError("spreading table", "[]", "has no rows")
     return out
@@ -149,7 +168,7 @@ def aggregate_seeds(rows: Iterable[Mapping], metrics: Iterable[str] | None = Non
     material, speed_m_s, layer_thickness_mm, n_seeds, <m>_mean, <m>_sd, <m>_ci95
     (SD and CI are None with a single seed).  Sorted by material, speed, thickness.
     """
-    rows = check_rows(rows)
+    rows = spreading_rows(rows)
     if metrics is None:
         metrics = [k for k, v in rows[0].items() if k not in KEY_COLUMNS and isinstance(v, (int, float))]
     metrics = list(metrics)
@@ -218,14 +237,14 @@ def _fmt(v, nd=4):
 
 
 def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | None = None,
-                     speed_m_s: float | None = None, material_model=None) -> dict:
-    """The spreading window of one material (keys documented in the module doc).
+                     speed_m_s: float | None = None, material_model=None) -> SpreadingWindow:
+    """The spreading window of one material (see the module doc).
 
     rows: spreading-table rows (several seeds per point); criteria: WindowCriteria,
     dict or None (defaults); material: which material's rows (required when the
     table holds several); speed_m_s: the speed the optimal thickness is chosen at.
     """
-    rows = check_rows(rows)
+    rows = spreading_rows(rows)
     mats = sorted({r["material"] for r in rows})
     if material is None:
         if len(mats) > 1:
@@ -303,14 +322,6 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
         where = "anywhere in the table" if not acceptable else f"at u = {u_opt:g} m/s"
         reason = (f"no tested point passes the criteria {where}: " + "; ".join(fails)
                   + f" ({describe_criteria(crit)})")
-    return {
-        "material": material,
-        "criteria": crit.model_dump(),
-        "acceptable": acceptable,
-        "optimal_thickness_mm": t_opt,
-        "speed_m_s": u_opt,
-        "packing_fraction": pf,
-        "density_mean_g_cm3": rho,
-        "reason": reason,
-        "points": pts,
-    }
+    return SpreadingWindow(material=material, criteria=crit, acceptable=acceptable, optimal_thickness_mm=t_opt,
+                           speed_m_s=u_opt, packing_fraction=pf, density_mean_g_cm3=rho, reason=reason,
+                           points=pts)

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 from ..io import write_text
+from ..sintering.melt_pool import MELT_POOL_COLUMNS
 
 
 def _img(path, caption):
@@ -64,7 +65,7 @@ def write_report(study: dict, path) -> Path:
             else f"none: {i['reason']}"
         summary += [
             {"quantity": f"[{name} porosity {s2['porosity']:.3f}] window E_P (J/mm²)",
-             "value": f"{w['window']['energy_density_min_J_mm2']:.5f} – {w['window']['energy_density_max_J_mm2']:.5f}"},
+             "value": f"{w['bounds']['energy_density_min_J_mm2']:.5f} – {w['bounds']['energy_density_max_J_mm2']:.5f}"},
             {"quantity": f"[{name}] contour E_P (J/mm²), beam offset (mm)",
              "value": f"{c['energy_density_J_mm2']:.5f}, {c['beam_offset_mm']:.3f}"},
             {"quantity": f"[{name}] interior E_P (J/mm²), max hatch (mm)", "value": i_text},
@@ -95,8 +96,7 @@ def write_report(study: dict, path) -> Path:
         if "window" not in s2:
             parts.append(f"<p class='note'>{html.escape(s2.get('error', ''))}</p>")
             continue
-        parts.append(_table(s2["rows"], ["power_W", "speed_mm_s", "energy_density_J_mm2", "width_mm", "depth_mm",
-                                         "peak_temperature_C", "haz_mm"]))
+        parts.append(_table(s2["rows"], list(MELT_POOL_COLUMNS)))
         fits = [{"figure": k, **{kk: v.get(kk) for kk in ("form", "a", "b", "r2")}}
                 for k, v in s2["window"]["fits"].items()]
         parts.append(_table(fits, ["figure", "form", "a", "b", "r2"]))
@@ -113,7 +113,7 @@ def _window_cells(w: dict | None) -> dict:
     if not w:
         return {"window E_P (J/mm²)": "none", "contour E_P (J/mm²)": "", "interior E_P (J/mm²)": "",
                 "max hatch (mm)": "", "window by risk E_P (J/mm²)": ""}
-    c, i, ww = w["contour"], w["interior"], w["window"]
+    c, i, ww = w["contour"], w["interior"], w["bounds"]
     risk = w.get("risk")
     rtext = "" if risk is None else ("none" if risk["empty"] else
                                      f"{risk['energy_density_min_J_mm2']:.5f} – {risk['energy_density_max_J_mm2']:.5f}")

@@ -27,6 +27,7 @@ from ..sintering.calibration import apply_calibration
 from ..sintering.laser import DEFAULT_MACHINE
 from ..sintering.track import SinterSettings, run_sinter
 from ..spreading.study import run_spreading_study
+from ..spreading.window import SpreadingWindow
 from .report import write_report
 
 
@@ -60,9 +61,9 @@ class SinteringSection(BaseModel):
 
 class MachineSection(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    power_max_W: float = Field(DEFAULT_MACHINE["power_max_W"], gt=0)
-    speed_min_mm_s: float = Field(DEFAULT_MACHINE["speed_min_mm_s"], gt=0)
-    speed_max_mm_s: float = Field(DEFAULT_MACHINE["speed_max_mm_s"], gt=0)
+    power_max_W: float = Field(DEFAULT_MACHINE.power_max_W, gt=0)
+    speed_min_mm_s: float = Field(DEFAULT_MACHINE.speed_min_mm_s, gt=0)
+    speed_max_mm_s: float = Field(DEFAULT_MACHINE.speed_max_mm_s, gt=0)
 
 
 class StudyCase(BaseModel):
@@ -86,7 +87,10 @@ class StudyCase(BaseModel):
 
 def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "local",
               workers: int | None = None, progress: bool = True) -> dict:
-    """Run both stages and write study.json + report.html into out_dir."""
+    """Run both stages and write study.json + report.html into out_dir.
+
+    Returns the study document (study.json): plain data, the stages' records as their
+    model_dump (the spreading window, the laser windows, the melt-pool rows)."""
     t0 = time.perf_counter()
     root = make_out_dir(out_dir)
     mat = load_material(case.material)
@@ -96,13 +100,13 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
                                  choose_speed_m_s=sp.choose_speed_m_s, out_dir=inside(root, "spreading"),
                                  scheduler=scheduler, workers=workers, progress=progress,
                                  engine=sp.engine, lammps=sp.lammps)
-    win1 = stage1["window"]
+    win1 = stage1.window
     notes = []
-    t_opt = win1.get("optimal_thickness_mm")
-    pf = win1.get("packing_fraction")
+    t_opt = win1.optimal_thickness_mm
+    pf = win1.packing_fraction
     if t_opt is None:
         t_opt = case.sintering.fallback_layer_thickness_mm
-        notes.append(f"No acceptable layer: {win1.get('reason')}. The sintering stage ran at the fallback "
+        notes.append(f"No acceptable layer: {win1.reason}. The sintering stage ran at the fallback "
                      f"thickness {t_opt} mm with the tap-density porosity.")
         pf = None
     if case.sintering.calibration:
@@ -123,13 +127,13 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
             notes.append(f"Sintering ({name} porosity {porosity:.3f}): {stage2[name]['error']}")
     hetero = {}
     if case.sintering.heterogeneous:
-        hetero = _heterogeneous_stage(case, mat, stage1["rows"], win1, root, progress, notes)
+        hetero = _heterogeneous_stage(case, mat, stage1.rows, win1, root, progress, notes)
     study = {
         "software": f"pbfwindow {__version__}",
         "case": case.model_dump(),
         "material": mat.key,
-        "spreading": {"window": win1, "rows": stage1["rows"], "failed": stage1["failed"],
-                      "files": stage1["files"], "wall_s": stage1["wall_s"]},
+        "spreading": {"window": win1.model_dump(), "rows": stage1.rows, "failed": stage1.failed,
+                      "files": stage1.files, "wall_s": stage1.wall_s},
         "layer_thickness_mm": t_opt,
         "packing_fraction": pf,
         "sintering": stage2,
@@ -142,7 +146,8 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
     return study
 
 
-def pick_layers(rows: list[dict], window: dict, poor: tuple[float, float] | None = None) -> dict:
+def pick_layers(rows: list[dict], window: SpreadingWindow | dict,
+                poor: tuple[float, float] | None = None) -> dict:
     """The spread layers to sinter as mapped beds: {"optimal": row, "poor": row} (seed 0 first).
 
     optimal: the optimal (speed, thickness) of the spreading window (absent if none);
@@ -153,9 +158,10 @@ def pick_layers(rows: list[dict], window: dict, poor: tuple[float, float] | None
         hits = [r for r in rows if abs(r["speed_m_s"] - u) < 1e-9 and abs(r["layer_thickness_mm"] - t) < 1e-9]
         return min(hits, key=lambda r: r["seed"]) if hits else None
 
+    window = window if isinstance(window, SpreadingWindow) else SpreadingWindow.model_validate(window)
     out = {}
-    if window.get("optimal_thickness_mm") is not None:
-        r = at(window["speed_m_s"], window["optimal_thickness_mm"])
+    if window.optimal_thickness_mm is not None:
+        r = at(window.speed_m_s, window.optimal_thickness_mm)
         if r is not None:
             out["optimal"] = r
     if poor is not None:
@@ -189,8 +195,8 @@ def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_s
             res = run_sinter(mat, **run)
         else:
             res = sinter_on_layer(mat, layer_state, smoothing_m=smoothing_m, **run)
-        return {"window": res["window"], "rows": res["rows"], "wall_s": res["wall_s"],
-                "files": {k: str(v) for k, v in res["files"].items()}}
+        return {"window": res.window.model_dump(), "rows": [r.model_dump() for r in res.rows],
+                "wall_s": res.wall_s, "files": {k: str(v) for k, v in res.files.items()}}
     except InputError as exc:   # no window on this bed: keep its melt pools, say why
         csv = Path(out_dir) / "melt_pools.csv"
         return {"error": str(exc), "rows": read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []}

@@ -67,8 +67,8 @@ def test_spreading_study_on_lammps(tmp_path, coarse, lmp):
     res = run_spreading_study(coarse.material, design="thickness", seeds=1, speeds_m_s=[0.4],
                               thicknesses_mm=[0.35], case=case, out_dir=tmp_path, scheduler=None,
                               progress=False, engine="lammps", lammps={"executable": lmp.path})
-    assert not res["failed"] and len(res["rows"]) == 1
-    row = res["rows"][0]
+    assert not res.failed and len(res.rows) == 1
+    row = res.rows[0]
     assert row["engine"] == "lammps" and 0 < row["packing_fraction"] < 0.74
     assert ParticleState.load(tmp_path / "runs" / "coarse-peek_u0.4_t0.35_s0" / "layer.npz").complete
 

@@ -7,6 +7,8 @@ from ...materials import load_material
 from ...sintering.calibration import apply_calibration
 from ...sintering.laser import DEFAULT_MACHINE, SPOT_DIAMETER_MM, spot_radius_m
 from ...sintering.track import SinterSettings
+from ...sintering.window import LaserWindow
+from ...spreading.window import SpreadingWindow
 
 
 def add_material(p, default="peek"):
@@ -29,7 +31,7 @@ def add_sinter_options(p):
     for flag, key, what in (("--power-max-W", "power_max_W", "laser power limit"),
                             ("--speed-min-mm-s", "speed_min_mm_s", "scan speed minimum"),
                             ("--speed-max-mm-s", "speed_max_mm_s", "scan speed maximum")):
-        p.add_argument(flag, type=float, default=None, help=f"machine {what} (default {DEFAULT_MACHINE[key]:g})")
+        p.add_argument(flag, type=float, default=None, help=f"machine {what} (default {getattr(DEFAULT_MACHINE, key):g})")
     p.add_argument("--scheduler", default=None,
                    help="run the points on Dask: 'local' (a LocalCluster) or a scheduler address")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -48,43 +50,44 @@ def sinter_inputs(args):
     return mat, s, machine
 
 
-def print_window(window, files=None):
-    c, i, w = window["contour"], window["interior"], window["window"]
-    print(f"layer thickness {window['layer_thickness_mm']:.3f} mm, window "
-          f"E_P = {w['energy_density_min_J_mm2']:.5f} .. {w['energy_density_max_J_mm2']:.5f} J/mm2")
-    line = (f"contour : E_P = {c['energy_density_J_mm2']:.5f} J/mm2, melt width {c['melt_width_mm']:.3f} mm, "
-            f"beam offset {c['beam_offset_mm']:.3f} mm")
-    if c.get("power_W"):
-        line += f"  (P = {c['power_W']:.1f} W at v = {c['speed_mm_s']:.0f} mm/s)"
+def print_window(window: LaserWindow, files=None):
+    """The laser window, its contour and interior points (and the window by risk) as text."""
+    c, i, w = window.contour, window.interior, window.bounds
+    print(f"layer thickness {window.layer_thickness_mm:.3f} mm, window "
+          f"E_P = {w.energy_density_min_J_mm2:.5f} .. {w.energy_density_max_J_mm2:.5f} J/mm2")
+    line = (f"contour : E_P = {c.energy_density_J_mm2:.5f} J/mm2, melt width {c.melt_width_mm:.3f} mm, "
+            f"beam offset {c.beam_offset_mm:.3f} mm")
+    if c.power_W:
+        line += f"  (P = {c.power_W:.1f} W at v = {c.speed_mm_s:.0f} mm/s)"
     print(line)
-    if i.get("feasible", True):
-        line = (f"interior: E_P = {i['energy_density_J_mm2']:.5f} J/mm2, melt width {i['melt_width_mm']:.3f} mm, "
-                f"max hatch {i['max_hatch_mm']:.3f} mm")
-        if i.get("power_W"):
-            line += f"  (P = {i['power_W']:.1f} W at v = {i['speed_mm_s']:.0f} mm/s)"
+    if i.feasible:
+        line = (f"interior: E_P = {i.energy_density_J_mm2:.5f} J/mm2, melt width {i.melt_width_mm:.3f} mm, "
+                f"max hatch {i.max_hatch_mm:.3f} mm")
+        if i.power_W:
+            line += f"  (P = {i.power_W:.1f} W at v = {i.speed_mm_s:.0f} mm/s)"
     else:
-        line = f"interior: none: {i['reason']}"
+        line = f"interior: none: {i.reason}"
     print(line)
-    risk = window.get("risk")
+    risk = window.risk
     if risk is not None:
         print("by risk (every track <= "
-              f"{100 * risk['max_lack_of_fusion_fraction']:g} % unfused, <= "
-              f"{100 * risk['max_over_sintering_fraction']:g} % over-sintered): "
-              + ("none" if risk["empty"] else f"E_P = {risk['energy_density_min_J_mm2']:.5f} .. "
-                                              f"{risk['energy_density_max_J_mm2']:.5f} J/mm2")
-              + f"; interior inside: {risk['interior_inside']}, contour inside: {risk['contour_inside']}")
+              f"{100 * risk.max_lack_of_fusion_fraction:g} % unfused, <= "
+              f"{100 * risk.max_over_sintering_fraction:g} % over-sintered): "
+              + ("none" if risk.empty else f"E_P = {risk.energy_density_min_J_mm2:.5f} .. "
+                                           f"{risk.energy_density_max_J_mm2:.5f} J/mm2")
+              + f"; interior inside: {risk.interior_inside}, contour inside: {risk.contour_inside}")
     print_files(files)
 
 
-def print_spreading_window(window, label: str | None = None):
+def print_spreading_window(window: SpreadingWindow, label: str | None = None):
     """One line: the optimal thickness with its speed, packing and density, or why there is none."""
     head = f"{label}: " if label else ""
     w = window
-    if w.get("optimal_thickness_mm") is not None:
-        print(f"{head}optimal thickness {w['optimal_thickness_mm']:g} mm at {w['speed_m_s']:g} m/s, "
-              f"packing fraction {w['packing_fraction']:.3f}, density {w['density_mean_g_cm3']:.3f} g/cm3")
+    if w.optimal_thickness_mm is not None:
+        print(f"{head}optimal thickness {w.optimal_thickness_mm:g} mm at {w.speed_m_s:g} m/s, "
+              f"packing fraction {w.packing_fraction:.3f}, density {w.density_mean_g_cm3:.3f} g/cm3")
     else:
-        print(f"{head}no acceptable layer: {w.get('reason')}")
+        print(f"{head}no acceptable layer: {w.reason}")
 
 
 def print_files(files):

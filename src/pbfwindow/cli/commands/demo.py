@@ -32,8 +32,8 @@ def run(args) -> int:
     if args.sintering_only:
         print("PEEK, layer 0.13 mm, preheat 330 C, 10 (P, v) tracks on the reference mesh")
         res = run_sinter("peek", out_dir=args.out, progress=not args.quiet)
-        print(f"{len(res['rows'])} tracks in {res['wall_s']:.1f} s")
-        print_window(res["window"], res["files"])
+        print(f"{len(res.rows)} tracks in {res.wall_s:.1f} s")
+        print_window(res.window, res.files)
         return 0
     case = demo_case()
     sp = case.spreading

@@ -38,10 +38,10 @@ def run(args) -> int:
                               else args.smoothing_mm * 1e-3, **run)
     else:
         res = run_sinter(mat, **run)
-    print(f"{len(res['rows'])} tracks in {res['wall_s']:.1f} s"
+    print(f"{len(res.rows)} tracks in {res.wall_s:.1f} s"
           + (f" on the mapped layer {args.layer}" if args.layer else ""))
-    print_window(res["window"], res["files"])
-    for name, m in res["window"].get("mechanics", {}).items():
+    print_window(res.window, res.files)
+    for name, m in (res.window.mechanics or {}).items():
         print(f"{name} track after cooling: peak von Mises {m['max_von_mises_MPa']:.3g} MPa "
               f"({100 * m['yield_ratio']:.2g} % of yield), max distortion {m['max_distortion_um']:.3g} um")
     return 0

@@ -45,7 +45,7 @@ def run(args) -> int:
     res = run_spreading_study(args.material, design=args.design, seeds=args.seeds, speeds_m_s=args.speeds_m_s,
                               thicknesses_mm=args.thicknesses_mm, case=case_overrides(args), out_dir=args.out,
                               scheduler=sched, workers=args.workers, progress=not args.quiet)
-    print(f"{len(res['rows'])} runs in {res['wall_s']:.0f} s ({res['reused']} reused, {len(res['failed'])} failed)")
-    print_spreading_window(res["window"])
-    print_files(res["files"])
+    print(f"{len(res.rows)} runs in {res.wall_s:.0f} s ({res.reused} reused, {len(res.failed)} failed)")
+    print_spreading_window(res.window)
+    print_files(res.files)
     return 0

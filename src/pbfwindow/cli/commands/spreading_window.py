@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ...io import read_json, read_toml
 from ...materials import load_material
-from ...spreading.window import read_spreading_table
+from ...spreading.window import SpreadingWindow, read_spreading_table
 from ._common import print_files, print_spreading_window
 
 NAME = "spreading-window"
@@ -33,6 +33,6 @@ def run(args) -> int:
     files = write_window_report(rows, args.out, criteria, speed_m_s=args.speed_m_s, material_models=models)
     data = read_json(files["json"])
     for m, w in (data.get("windows") or {data["material"]: data}).items():
-        print_spreading_window(w, m)
+        print_spreading_window(SpreadingWindow.model_validate(w), m)
     print_files(files)
     return 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ...sintering.window import LaserWindow
 from ...study.study import StudyCase, run_study
 from ._common import print_window
 
@@ -48,7 +49,7 @@ def print_study(study):
     for name, s2 in study["sintering"].items():
         print(f"--- sintering with {name} porosity {s2['porosity']:.3f}")
         if "window" in s2:
-            print_window(s2["window"])
+            print_window(LaserWindow.model_validate(s2["window"]))
         else:
             print("  ", s2["error"])
     for name, h in study.get("heterogeneous", {}).items():
@@ -56,13 +57,13 @@ def print_study(study):
         print(f"--- sintering on the mapped {name} layer (u = {lay['speed_m_s']:g} m/s, "
               f"t = {lay['layer_thickness_mm']:g} mm, packing {lay['packing_fraction']:.3f})")
         if "window" in h:
-            print_window(h["window"])
+            print_window(LaserWindow.model_validate(h["window"]))
         else:
             print("  ", h["error"])
         hw = (h.get("homogeneous") or {}).get("window")
         if hw is not None:
             print(f"   (homogeneous bed of the same t and porosity: window E_P = "
-                  f"{hw['window']['energy_density_min_J_mm2']:.5f} .. {hw['window']['energy_density_max_J_mm2']:.5f} J/mm2)")
+                  f"{hw['bounds']['energy_density_min_J_mm2']:.5f} .. {hw['bounds']['energy_density_max_J_mm2']:.5f} J/mm2)")
     for n in study["notes"]:
         print("note:", n)
     print(f"report: {study['files']['report_html']}")

@@ -24,12 +24,15 @@ resolved: material that solidifies in it is born in the last step.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
+from typing import Annotated, Optional
 
 import numpy as np
+from pydantic import AfterValidator, Field, field_validator
 
-from ...errors import InputError, require_range
+from ...errors import InputError
 from ...materials import Material, load_material
+from ...schema import Number, Record
 from ..thermal.mesh import Mesh
 from ..thermal.solver import ThermalResult
 from .elastic import ElasticProperties
@@ -43,43 +46,32 @@ from .solver import (
 )
 
 
-@dataclass
-class MechanicsSettings:
-    boundary: str = "bottom"               # see solver.boundary_dofs
-    soft_ratio: float = 1e-6               # stiffness of powder and melt / solid
-    solidification_C: float | None = None  # None: the material's melt onset
-    cooled_C: float | None = None          # None: the preheat (uniform bed after cooling)
-    consolidated_min: float = 1.0          # element phi (mean of its nodes) that counts as consolidated
-    snapshot_fractions: tuple[float, ...] = (0.5, 1.0)   # of the scan time: stress steps during the scan
-    cooling_ms: tuple[float, ...] = (200.0, 300.0, 400.0, 500.0, 700.0)  # after the scan: stress steps while it solidifies
-    crop_margin_elements: int | None = 2   # solve on the stress-bearing box + this many soft layers; None: whole mesh
-    rtol: float = 1e-8                     # CG relative residual
+def _sorted_set(values: tuple[float, ...]) -> tuple[float, ...]:
+    return tuple(sorted(set(values)))
 
-    def __post_init__(self):
-        if self.boundary not in BOUNDARIES:
-            raise InputError("boundary", self.boundary, f"must be one of {list(BOUNDARIES)}")
-        require_range("soft_ratio", self.soft_ratio, 0.0, 1.0, lo_open=True)
-        require_range("consolidated_min", self.consolidated_min, 0.0, 1.0, lo_open=True)
-        require_range("rtol", self.rtol, 0.0, 1e-3, lo_open=True)
-        fr = tuple(float(f) for f in self.snapshot_fractions)
-        for f in fr:
-            require_range("snapshot fraction", f, 0.0, 1.0, lo_open=True)
-        self.snapshot_fractions = tuple(sorted(set(fr)))
-        cm = tuple(float(c) for c in self.cooling_ms)
-        for c in cm:
-            require_range("cooling time (ms)", c, 0.0, 1e4, lo_open=True)
-        self.cooling_ms = tuple(sorted(set(cm)))
-        if self.crop_margin_elements is not None:
-            if int(self.crop_margin_elements) != self.crop_margin_elements or self.crop_margin_elements < 1:
-                raise InputError("crop_margin_elements", self.crop_margin_elements, "must be an integer >= 1 or None")
-            self.crop_margin_elements = int(self.crop_margin_elements)
-        for name in ("solidification_C", "cooled_C"):
-            v = getattr(self, name)
-            if v is not None:
-                setattr(self, name, require_range(name, v, -273.15, 3000.0))
 
-    def to_dict(self):
-        return asdict(self)
+class MechanicsSettings(Record):
+    """The options of a stress history: support, soft elements, birth, steps, cropping, solver."""
+
+    boundary: str = "bottom"                        # see solver.boundary_dofs
+    soft_ratio: Number(gt=0, le=1) = 1e-6           # stiffness of powder and melt / solid
+    solidification_C: Number(ge=-273.15, le=3000, optional=True) = None  # None: the material's melt onset
+    cooled_C: Number(ge=-273.15, le=3000, optional=True) = None          # None: the preheat (uniform bed)
+    consolidated_min: Number(gt=0, le=1) = 1.0      # element phi (mean of its nodes) that counts as consolidated
+    # of the scan time: stress steps during the scan
+    snapshot_fractions: Annotated[tuple[Number(gt=0, le=1), ...], AfterValidator(_sorted_set)] = (0.5, 1.0)
+    # after the scan (ms): stress steps while it solidifies
+    cooling_ms: Annotated[tuple[Number(gt=0, le=1e4), ...], AfterValidator(_sorted_set)] = (
+        200.0, 300.0, 400.0, 500.0, 700.0)
+    crop_margin_elements: Optional[int] = Field(2, ge=1)  # the stress-bearing box + this many soft layers; None: whole mesh
+    rtol: Number(gt=0, le=1e-3) = 1e-8              # CG relative residual
+
+    @field_validator("boundary")
+    @classmethod
+    def _known_boundary(cls, b):
+        if b not in BOUNDARIES:
+            raise InputError("boundary", b, f"must be one of {list(BOUNDARIES)}")
+        return b
 
 
 def element_mean(mesh: Mesh, nodal: np.ndarray) -> np.ndarray:
@@ -103,7 +95,7 @@ class TrackMechanics:
 
     def report(self) -> dict:
         """JSON-ready: settings, the end-of-cooling summary and every step's summary."""
-        return {"settings": self.settings.to_dict(), "after_cooling": self.summaries[-1],
+        return {"settings": self.settings.model_dump(), "after_cooling": self.summaries[-1],
                 "steps": self.summaries, "wall_s": self.wall_s, "warnings": list(self.warnings),
                 "yield_stress_MPa": self.props.yield_stress_Pa * 1e-6,
                 "n_nodes": self.mesh.n_nodes, "n_elements": self.mesh.n_elements}

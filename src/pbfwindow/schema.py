@@ -1,0 +1,129 @@
+"""Typed records: a pydantic base model whose bad input is an InputError, and its number fields.
+
+Every result and settings record of the package (melt-pool rows, the laser and the
+spreading windows, the sintering and mechanics settings, ...) derives from `Record`:
+
+* validation errors become one InputError naming the field, the value and what is
+  allowed, as the CLI expects (a field's `title`, when set, is its name in the
+  message; `where` prefixes it, e.g. "melt pool row 3 column ");
+* an InputError raised by a validator (e.g. the mesh parser) comes out unchanged;
+* fields listed in `_omit_if_none` are left out of model_dump() while None, so
+  optional parts of a JSON file stay absent instead of null;
+* every float must be finite (a field that may hold an infinite bound says so).
+
+`Number` and `Cell` are the number fields: finite floats within bounds, with the
+project's wording ("must be a finite number > 0").  A `Cell` is a table cell that
+may be empty (None, "" or NaN read as None).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, ClassVar, Optional
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError, model_serializer
+from pydantic_core import PydanticCustomError
+
+from .errors import InputError, from_validation
+
+__all__ = ["Cell", "Number", "Record"]
+
+
+def _allowed(gt, ge, lt, le) -> str:
+    """The rule in words: 'a finite number > 0', 'a finite number in [0, 1)', ..."""
+    lo = (gt, "(") if gt is not None else (ge, "[") if ge is not None else None
+    hi = (lt, ")") if lt is not None else (le, "]") if le is not None else None
+    if lo and hi:
+        return f"a finite number in {lo[1]}{lo[0]:g}, {hi[0]:g}{hi[1]}"
+    if lo:
+        return f"a finite number {'>' if gt is not None else '>='} {lo[0]:g}"
+    if hi:
+        return f"a finite number {'<' if lt is not None else '<='} {hi[0]:g}"
+    return "a finite number"
+
+
+def _number_check(gt, ge, lt, le, empty: str | None):
+    rule = _allowed(gt, ge, lt, le)
+    suffix = " or empty" if empty == "cell" else ""
+
+    def check(v: Any):
+        if v is None or (isinstance(v, str) and not v.strip()):
+            if empty:
+                return None
+            raise PydanticCustomError("missing", "must be present")
+        if isinstance(v, bool):
+            raise PydanticCustomError("number", "must be a number")
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            raise PydanticCustomError("number", "must be a number") from None
+        if empty == "cell" and math.isnan(x):
+            return None
+        ok = (math.isfinite(x) and (gt is None or x > gt) and (ge is None or x >= ge)
+              and (lt is None or x < lt) and (le is None or x <= le))
+        if not ok:
+            raise PydanticCustomError("number", "must be {rule}", {"rule": rule + suffix})
+        return x
+
+    return check
+
+
+def Number(*, gt=None, ge=None, lt=None, le=None, optional: bool = False):  # noqa: N802 (a type)
+    """A finite float field within the bounds (bools are not numbers); optional: None allowed."""
+    check = BeforeValidator(_number_check(gt, ge, lt, le, "none" if optional else None))
+    return Annotated[Optional[float], check] if optional else Annotated[float, check]
+
+
+def Cell(*, gt=None, ge=None, lt=None, le=None):  # noqa: N802 (a type)
+    """A number cell of a table that may be empty: None, "" or NaN are read as None."""
+    return Annotated[Optional[float], BeforeValidator(_number_check(gt, ge, lt, le, "cell"))]
+
+
+def input_error(exc: ValidationError, model: type[BaseModel], where: str = "") -> InputError:
+    """The first error of a validation as an InputError, fields named by their titles."""
+    err = exc.errors()[0]
+    names = {}
+    if err["loc"] and isinstance(err["loc"][0], str):
+        info = model.model_fields.get(err["loc"][0])
+        if info is not None and info.title:
+            names[err["loc"][0]] = info.title
+    out = from_validation(exc, where, names=names)
+    if err["type"] == "missing":          # pydantic's "Field required", in the package's words
+        return InputError(out.field, None, "must be present")
+    return out
+
+
+class _RecordType(type(BaseModel)):
+    """Construction (Record(...)) turns a ValidationError into an InputError.  (A metaclass,
+    not __init__: pydantic calls a custom __init__ inside validation, nested records included,
+    which would convert their errors before the outer record can name their location.)"""
+
+    def __call__(cls, *args, **kwargs):
+        try:
+            return super().__call__(*args, **kwargs)
+        except ValidationError as exc:
+            raise input_error(exc, cls) from None
+
+
+class Record(BaseModel, metaclass=_RecordType):
+    """Base of the package's typed records (see the module doc)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    _omit_if_none: ClassVar[frozenset[str]] = frozenset()
+
+    @classmethod
+    def model_validate(cls, obj, *, where: str = "", **kw):
+        """Validate `obj` (a mapping or a record); errors name their field after `where`."""
+        try:
+            return super().model_validate(obj, **kw)
+        except ValidationError as exc:
+            raise input_error(exc, cls, where) from None
+
+    @model_serializer(mode="wrap")
+    def _drop_absent(self, handler):
+        data = handler(self)
+        if self._omit_if_none and isinstance(data, dict):
+            for key in self._omit_if_none:
+                if key in data and data[key] is None:
+                    del data[key]
+        return data
