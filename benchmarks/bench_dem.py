@@ -1,4 +1,4 @@
-"""Benchmark of the DEM engine against LAMMPS on the spreading benchmark case (issue 3).
+"""Benchmark of the DEM engine against LAMMPS on the spreading benchmark case (3000 PEEK spheres, 20 000 steps).
 
 Case: 3000 PEEK spheres (PSD of METHOD 1.1), bed 3 x 0.5 mm periodic, roller 5 mm,
 gap 0.13 mm, 0.2 m/s, 5 rad/s counter-rotation, G = 1e8 Pa, dt = 1.8e-8 s, smooth

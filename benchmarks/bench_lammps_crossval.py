@@ -1,4 +1,4 @@
-"""Cross-validation of the built-in DEM engine against LAMMPS on a PEEK spreading case (issue 5).
+"""Cross-validation of the built-in DEM engine against LAMMPS on a PEEK spreading case.
 
 The same case and the same settled pile (the built-in factory) are spread by both
 engines; the layer analysis then measures both layers.  Prints, per seed and engine,

@@ -1,4 +1,4 @@
-"""LAMMPS throughput on the spreading benchmark case (issue 3/5 baseline).
+"""LAMMPS throughput on the spreading benchmark case (the baseline of bench_dem.py).
 
 ~3000 PEEK spheres (simple_bed: a lattice pile, solid fraction ~0.25, 2 mm long, on a fixed base,
 compacted for --settle-steps with the roller still), 3 x 0.5 mm periodic

@@ -1,4 +1,4 @@
-"""Scaling of LAMMPS (1 and 2 MPI ranks) and of the built-in engine (1 and 2 threads), issue 5.
+"""Scaling of LAMMPS (1 and 2 MPI ranks) and of the built-in engine (1 and 2 threads).
 
 Two beds of the study's PEEK case (t = 0.13 mm, u = 0.2 m/s, dosed pile 1.5 x
 tap density, fixed particle base, G = 1e8 Pa, dt = 0.2 x Rayleigh): the study

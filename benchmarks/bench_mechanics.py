@@ -25,7 +25,7 @@ from pbfwindow.materials import load_material
 from pbfwindow.sintering.mechanics import ElasticProperties, solve_history
 from pbfwindow.sintering.mechanics.history import MechanicsSettings, element_mean, mechanics_from_thermal
 from pbfwindow.sintering.mechanics.solver import crop_box
-from pbfwindow.sintering.track import SinterSettings, simulate_track, thermal_for_mechanics
+from pbfwindow.sintering.track import SinteringSettings, simulate_track, thermal_for_mechanics
 
 CASES = {"contour": 0.0199, "interior": 0.0181}
 SPEED = 3000.0
@@ -50,9 +50,9 @@ def main():
     args = ap.parse_args()
     peek = load_material("peek")
     props = ElasticProperties.from_material(peek)
-    s = SinterSettings()
+    s = SinteringSettings()
     # warm up the numba caches so no row pays compilation
-    _, small = simulate_track(peek, 30.0, 3000.0, SinterSettings(track_length_m=2.0e-3, mesh=(75e-6, 75e-6, 75e-6)))
+    _, small = simulate_track(peek, 30.0, 3000.0, SinteringSettings(track_length_m=2.0e-3, mesh=(75e-6, 75e-6, 75e-6)))
     one_solve(small, props, True)
     rows, results = [], {}
     for name, EP in CASES.items():

@@ -1,4 +1,4 @@
-"""Benchmark of the sintering stage (issue 2, Performance).
+"""Benchmark of the sintering stage: sweep and window wall time, mesh convergence, against scikit-fem.
 
     python benchmarks/bench_sinter.py [--quick] [--out FILE.json]
 
@@ -55,7 +55,7 @@ from pbfwindow.io import write_json
 from pbfwindow.materials import load_material
 from pbfwindow.sintering.track import (
     DEFAULT_POINTS,
-    SinterSettings,
+    SinteringSettings,
     beam_of,
     run_sinter,
     simulate_track,
@@ -89,13 +89,13 @@ def table(header, rows):
 def warm_jit():
     """Load/compile every numba kernel once (a short track on a coarse-ish mesh)."""
     t0 = time.perf_counter()
-    simulate_track(MATERIAL, 20.0, 3000.0, SinterSettings(track_length_m=1.6e-3, mesh=(60e-6, 60e-6, 60e-6)))
+    simulate_track(MATERIAL, 20.0, 3000.0, SinteringSettings(track_length_m=1.6e-3, mesh=(60e-6, 60e-6, 60e-6)))
     return time.perf_counter() - t0
 
 
 def time_sweep(mesh, points):
     """Wall time of run_sinter (sweep + window + CSV/JSON, no plots) in a fresh folder (no resume)."""
-    s = SinterSettings(mesh=mesh)
+    s = SinteringSettings(mesh=mesh)
     with tempfile.TemporaryDirectory(prefix="bench_sinter_") as tmp:
         t0 = time.perf_counter()
         err = None
@@ -131,7 +131,7 @@ def convergence(tracks, meshes):
         runs = []
         for name, spacing in meshes:
             t0 = time.perf_counter()
-            mp, res = simulate_track(MATERIAL, P, v, SinterSettings(mesh=spacing))
+            mp, res = simulate_track(MATERIAL, P, v, SinteringSettings(mesh=spacing))
             runs.append({"power_W": P, "speed_mm_s": v, "mesh": name, "spacing_mm": [mm(h) for h in res.mesh.fine_spacing_m],
                          "nodes": res.mesh.n_nodes, "time_steps": res.steps, "wall_s": time.perf_counter() - t0,
                          "width_mm": mm(mp.width_m), "depth_mm": mm(mp.depth_m),
@@ -182,7 +182,7 @@ def skfem_comparison(P, v_mm_s, track_length_m, quick=False):
     """One track under constant properties: the scikit-fem baseline on the reference mesh,
     pbfwindow on the same mesh (and on the 'converged' one), all against the analytic peak."""
     material = load_material(MATERIAL)
-    s = SinterSettings(track_length_m=track_length_m)
+    s = SinteringSettings(track_length_m=track_length_m)
     beam = beam_of(material, s)
     Tb = material.powder.preheat_C
     th = material.thermal
@@ -222,7 +222,7 @@ def skfem_comparison(P, v_mm_s, track_length_m, quick=False):
             if tol != 10.0:
                 continue
             repeats = 1
-        spacing = SinterSettings(mesh=mesh_name).mesh
+        spacing = SinteringSettings(mesh=mesh_name).mesh
         walls = []
         for _ in range(repeats):
             t0 = time.perf_counter()

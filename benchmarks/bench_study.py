@@ -1,4 +1,4 @@
-"""Wall time of the spreading study and its speed-up from 1 to 2 Dask workers (issue 4).
+"""Wall time of the spreading study and its speed-up from 1 to 2 Dask workers.
 
 Default: the same four PEEK spreading points (thickness study at 0.2 m/s, t = 0.10,
 0.12, 0.14, 0.15 mm, one seed, the study's dosed pile on a reduced 0.5 x 0.2 mm

@@ -150,7 +150,7 @@ def test_mapped_bare_strip_deepens_the_pool_there():
     the powder below the layer; thermal/test_bed_field.py has the physics) and not elsewhere."""
     from pbfwindow.materials import load_material
     from pbfwindow.sintering.melt_pool import section_extents
-    from pbfwindow.sintering.track import SinterSettings, simulate_track, track_setup
+    from pbfwindow.sintering.track import SinteringSettings, simulate_track, track_setup
     peek = load_material("peek")
     s_ref = 1.0 - peek.porosity
     a = 32.5e-6
@@ -159,7 +159,7 @@ def test_mapped_bare_strip_deepens_the_pool_there():
     keep = (x < 0.9e-3) | (x > 1.1e-3)
     st = ParticleState(position_m=st.position_m[keep], radius_m=st.radius_m[keep], density_kg_m3=1300.0,
                        box_m=st.box_m, base_top_m=0.0, layer_thickness_m=4 * a)
-    s = SinterSettings(track_length_m=1.8e-3)
+    s = SinteringSettings(track_length_m=1.8e-3)
     mp0, _ = simulate_track(peek, 20.0, 3000.0, s)
     # DEM window [0.4, 1.6] mm -> centred on the track (mesh middle 0.9 mm): strip at ~0.9 mm
     props, _, _, mesh, _ = track_setup(peek, 20.0, 3000.0, s)

@@ -5,10 +5,10 @@ import pytest
 from pbfwindow.sintering.calibration import apply_calibration, calibrate, read_reference
 from pbfwindow.errors import InputError
 from pbfwindow.materials import load_material
-from pbfwindow.sintering.track import SinterSettings, simulate_track
+from pbfwindow.sintering.track import SinteringSettings, simulate_track
 
 # a coarse mesh keeps the many model runs of a fit cheap; the recovery does not depend on it
-SETTINGS = SinterSettings(track_length_m=1.8e-3, mesh=(60e-6, 60e-6, 40e-6))
+SETTINGS = SinteringSettings(track_length_m=1.8e-3, mesh=(60e-6, 60e-6, 40e-6))
 
 
 @pytest.fixture(scope="module")

@@ -42,8 +42,8 @@ def test_operating_point_is_fastest_speed_within_limits():
 
 def test_the_default_spot_and_machine_are_the_ones_of_the_settings():
     from pbfwindow.sintering.laser import spot_diameter_mm, spot_radius_m
-    from pbfwindow.sintering.track import SinterSettings
-    assert SinterSettings().spot_radius_m == spot_radius_m(SPOT_DIAMETER_MM) == 0.3e-3
-    assert SinterSettings().spot_diameter_mm == spot_diameter_mm(0.3e-3) == SPOT_DIAMETER_MM
+    from pbfwindow.sintering.track import SinteringSettings
+    assert SinteringSettings().spot_radius_m == spot_radius_m(SPOT_DIAMETER_MM) == 0.3e-3
+    assert SinteringSettings().spot_diameter_mm == spot_diameter_mm(0.3e-3) == SPOT_DIAMETER_MM
     op = operating_point(0.015, **DEFAULT_MACHINE.model_dump())   # 45 W at the top speed, under 50 W
     assert op["limited_by"] == "speed_max_mm_s" and op["speed_mm_s"] == DEFAULT_MACHINE.speed_max_mm_s

@@ -4,7 +4,7 @@ import pytest
 
 from pbfwindow.errors import InputError
 from pbfwindow.sintering.mechanics.history import MechanicsSettings
-from pbfwindow.sintering.track import SinterSettings
+from pbfwindow.sintering.track import SinteringSettings
 
 
 @pytest.mark.parametrize("kw, field", [({"porosity": float("nan")}, "porosity"),
@@ -14,12 +14,12 @@ from pbfwindow.sintering.track import SinterSettings
                                        ({"no_such_setting": 1.0}, "no_such_setting")])
 def test_bad_sintering_settings_name_their_field(kw, field):
     with pytest.raises(InputError, match=field):
-        SinterSettings(**kw)
+        SinteringSettings(**kw)
 
 
 def test_settings_round_trip_through_model_dump():
-    s = SinterSettings(mesh="converged", porosity=0.6, spot_radius_m=0.25e-3)
-    assert SinterSettings(**s.model_dump()) == s
+    s = SinteringSettings(mesh="converged", porosity=0.6, spot_radius_m=0.25e-3)
+    assert SinteringSettings(**s.model_dump()) == s
     assert s.spot_diameter_mm == pytest.approx(0.5, rel=1e-15)
     m = MechanicsSettings(cooling_ms=(300.0, 200.0, 200.0), snapshot_fractions=(1.0, 0.5))
     assert m.cooling_ms == (200.0, 300.0) and m.snapshot_fractions == (0.5, 1.0)

@@ -1,4 +1,4 @@
-"""`validate`: printed specimens against a window (issue 2, METHOD 5)."""
+"""`validate`: printed specimens against a window (METHOD 5)."""
 
 import json
 from importlib import resources

@@ -1,4 +1,4 @@
-"""Window logic on synthetic melt pools with known answers (issue 2, METHOD 4)."""
+"""Window logic on synthetic melt pools with known answers (METHOD 4)."""
 
 import json
 import math
@@ -20,7 +20,7 @@ from pbfwindow.sintering.window import (
     read_melt_pools,
     window_from_melt_pools,
 )
-from pbfwindow.sintering.plots import plot_fits, plot_window, write_window_outputs
+from pbfwindow.sintering.plots import plot_fits, plot_laser_window, write_window_outputs
 
 PHI = 0.6
 T = 0.13
@@ -336,13 +336,13 @@ def test_plots_are_written_atomically(tmp_path):
     fits = fit_melt_pools(rows)
     win = derive_window(fits, layer_thickness_mm=T, swept_range_J_mm2=(0.003, 0.03),
                         power_max_W=30.0, speed_min_mm_s=200.0, speed_max_mm_s=5000.0)
-    a = plot_window(win, tmp_path / "window.png",
+    a = plot_laser_window(win, tmp_path / "window.png",
                     specimens=[{"label": "B", "power_W": 19.0, "speed_mm_s": 2000.0}])
     b = plot_fits(rows, fits, tmp_path / "fits.png", layer_thickness_mm=T, ssr_C=SSR)
     assert _is_png(a) and _is_png(b)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fits.png", "window.png"]   # no temp files left
     with pytest.raises(InputError, match=r"\.png"):
-        plot_window(win, tmp_path / "window.pdf")
+        plot_laser_window(win, tmp_path / "window.pdf")
 
 
 def test_risk_window_cuts_the_mean_window_by_the_along_track_fractions():

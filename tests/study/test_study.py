@@ -71,7 +71,7 @@ def test_study_heterogeneous_layers_side_by_side(tmp_path, coarse_material, tiny
     for h in het.values():
         assert h["porosity"] == pytest.approx(1 - h["layer"]["packing_fraction"])
         assert len(h["rows"]) == 10 and "depth_sd_mm" in h["rows"][0]
-        assert 0.0 <= h["track_spread"]["mean_lack_of_fusion_fraction"] <= 1.0
+        assert 0.0 <= h["along_track_variation"]["mean_lack_of_fusion_fraction"] <= 1.0
         assert ("window" in h) != ("error" in h)
         hom = h["homogeneous"]        # the reference: homogeneous bed of the layer's t and porosity
         assert len(hom["rows"]) == 10 and ("window" in hom) != ("error" in hom)

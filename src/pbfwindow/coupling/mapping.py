@@ -44,7 +44,7 @@ from ..particles import ParticleState
 from ..sintering.thermal.bed import BedField
 from ..sintering.thermal.mesh import Mesh
 from ..sintering.thermal.properties import BedProperties
-from ..sintering.track import SinterSettings, run_sinter
+from ..sintering.track import SinteringSettings, run_sinter
 from ..spreading.layer import central_region
 
 _KERNEL_REACH = 8.0  # Gaussian tails beyond 8 sigma (< 1e-15) are left out
@@ -256,6 +256,6 @@ def sinter_on_layer(material, layer, *, smoothing_m: float | None = None, settin
     The layer's own thickness replaces settings.layer_thickness_m; `run` goes to run_sinter.
     """
     bed = LayerBed.load(layer, smoothing_m)
-    s = settings or SinterSettings()
-    s = SinterSettings(**dict(s.model_dump(), layer_thickness_m=bed.layer_thickness_m))
+    s = settings or SinteringSettings()
+    s = SinteringSettings(**dict(s.model_dump(), layer_thickness_m=bed.layer_thickness_m))
     return run_sinter(material, settings=s, bed=bed, **run)

@@ -18,7 +18,7 @@ from scipy.optimize import least_squares
 from ..errors import InputError
 from ..io import read_csv
 from ..materials import Material, load_material
-from .track import SinterSettings, simulate_track
+from .track import SinteringSettings, simulate_track
 from .thermal import BedProperties
 
 REFERENCE_COLUMNS = ["power_W", "speed_mm_s", "width_mm", "depth_mm", "peak_temperature_C"]
@@ -34,11 +34,11 @@ def read_reference(path) -> list[dict]:
 
 
 def calibrate(reference: list[dict], material: Material | str = "peek", *, fit_absorptivity: bool = False,
-              settings: SinterSettings | None = None, beta0_per_m: float = 8000.0,
+              settings: SinteringSettings | None = None, beta0_per_m: float = 8000.0,
               absorptivity0: float = 1.0, xtol: float = 1e-6) -> dict:
     """Fit beta (and A) to reference rows; xtol is the relative tolerance on the parameters."""
     material = load_material(material) if isinstance(material, str) else material
-    s = settings or SinterSettings()
+    s = settings or SinteringSettings()
     preheat = material.powder.preheat_C if s.preheat_C is None else s.preheat_C
     props = BedProperties.from_material(material, porosity=s.porosity)
     for i, r in enumerate(reference, start=1):

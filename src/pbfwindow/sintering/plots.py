@@ -32,7 +32,7 @@ def _limits(window: LaserWindow, power_min_W, power_max_W, speed_min_mm_s, speed
     return {k: (v if v is not None else stored.get(k)) for k, v in given.items()}
 
 
-def plot_window(window: LaserWindow | Mapping, path, *, power_min_W=None, power_max_W=None, speed_min_mm_s=None,
+def plot_laser_window(window: LaserWindow | Mapping, path, *, power_min_W=None, power_max_W=None, speed_min_mm_s=None,
                 speed_max_mm_s=None, specimens: Sequence[Mapping] | None = None,
                 title: str | None = None) -> Path:
     """The window in the (scan speed mm/s, power W) plane.
@@ -186,7 +186,7 @@ def write_window_outputs(rows, window: LaserWindow, out_dir, *, plots: bool = Tr
     root = make_out_dir(out_dir)
     paths = {}
     if plots:
-        paths["window_png"] = plot_window(window, inside(root, "window.png"))
+        paths["window_png"] = plot_laser_window(window, inside(root, "window.png"))
         paths["fits_png"] = plot_fits(rows, window.fits or {}, inside(root, "fits.png"),
                                       layer_thickness_mm=window.layer_thickness_mm, ssr_C=window.ssr_C,
                                       spot_diameter_mm=window.spot_diameter)

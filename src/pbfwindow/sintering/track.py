@@ -38,7 +38,7 @@ from .thermal.mesh import Mesh
 from .thermal.solver import ThermalResult
 from .window import BedOptics, LaserWindow, window_from_melt_pools
 
-#: Default (P [W], v [mm/s]) points of the sweep (issue 2).
+#: Default (P [W], v [mm/s]) points of the sweep: E_P from 0.0033 to 0.027 J/mm^2 around the PEEK window.
 DEFAULT_POINTS = [(8, 4000), (8, 3000), (12, 3000), (20, 4000), (16, 3000), (20, 3000),
                   (32, 4000), (20, 2000), (25, 2000), (16, 1000)]
 
@@ -61,7 +61,7 @@ def parse_mesh(spec) -> tuple[float, float, float]:
     return vals
 
 
-class SinterSettings(Record):
+class SinteringSettings(Record):
     """The settings of a track and of a sweep: layer, mesh, spot, track, bed and time stepping."""
 
     layer_thickness_m: Number(gt=0) = Field(0.13e-3, title="layer thickness (m)")
@@ -80,7 +80,7 @@ class SinterSettings(Record):
         return laser.spot_diameter_mm(self.spot_radius_m)
 
 
-def beam_of(material: Material, settings: SinterSettings, attenuation_per_m=None, absorptivity=None) -> Beam:
+def beam_of(material: Material, settings: SinteringSettings, attenuation_per_m=None, absorptivity=None) -> Beam:
     if material.optics is None and attenuation_per_m is None:
         raise InputError("material optics", material.key,
                          "has no calibrated attenuation; run `pbfwindow calibrate` and pass --calibration")
@@ -89,7 +89,7 @@ def beam_of(material: Material, settings: SinterSettings, attenuation_per_m=None
     return Beam(settings.spot_radius_m, float(beta), float(A))
 
 
-def track_setup(material: Material, power_W: float, speed_mm_s: float, s: SinterSettings, *,
+def track_setup(material: Material, power_W: float, speed_mm_s: float, s: SinteringSettings, *,
                 attenuation_per_m=None, absorptivity=None, props: BedProperties | None = None):
     """(props, path, beam, mesh, preheat_C) of one straight track: the inputs of `simulate`."""
     P = require_positive("power_W", power_W)
@@ -120,7 +120,7 @@ class BedBuilder(Protocol):
 
 
 def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
-                   settings: SinterSettings | None = None, *, attenuation_per_m=None,
+                   settings: SinteringSettings | None = None, *, attenuation_per_m=None,
                    absorptivity=None, props: BedProperties | None = None,
                    snapshot_times_s: tuple[float, ...] = (), dwell_s: float | None = None,
                    watch_C: float | None = None,
@@ -136,7 +136,7 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
     until the last one (bounded by dwell_s, default settings.dwell_s).
     """
     material = load_material(material) if isinstance(material, str) else material
-    s = settings or SinterSettings()
+    s = settings or SinteringSettings()
     props, path, beam, mesh, preheat = track_setup(material, power_W, speed_mm_s, s,
                                                    attenuation_per_m=attenuation_per_m,
                                                    absorptivity=absorptivity, props=props)
@@ -152,7 +152,7 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
 def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:
     """Sweep task (plain data in, plain data out: runs in-process or on a Dask worker)."""
     material = Material.model_validate(task["material"])
-    s = SinterSettings(**task["settings"])
+    s = SinteringSettings(**task["settings"])
     mp, res = simulate_track(material, task["power_W"], task["speed_mm_s"], s, bed=bed)
     if task.get("vtu_path"):
         from .thermal.vtk import write_vtu   # meshio: imported when VTU files are asked for
@@ -162,7 +162,7 @@ def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:
     return row.model_dump()
 
 
-def sinter_sweep(material: Material | str, points=None, settings: SinterSettings | None = None,
+def sinter_sweep(material: Material | str, points=None, settings: SinteringSettings | None = None,
                  *, store_dir=None, scheduler: str | None = None, progress: bool = True,
                  vtu_dir=None, bed: BedBuilder | None = None) -> list[MeltPoolRow]:
     """Melt pools of a list of (P [W], v [mm/s]) points, ordered by energy density.
@@ -173,7 +173,7 @@ def sinter_sweep(material: Material | str, points=None, settings: SinterSettings
     vtu_dir: also write each track's fields there (track_P<P>W_v<v>mm_s.vtu).
     """
     material = load_material(material) if isinstance(material, str) else material
-    s = settings or SinterSettings()
+    s = settings or SinteringSettings()
     pts = list(points) if points is not None else list(DEFAULT_POINTS)
     if not pts:
         raise InputError("points", "[]", "need at least one (power_W, speed_mm_s) point")
@@ -222,7 +222,7 @@ class SinteringRun(BaseModel):
     wall_s: float
 
 
-def run_sinter(material: Material | str = "peek", *, points=None, settings: SinterSettings | None = None,
+def run_sinter(material: Material | str = "peek", *, points=None, settings: SinteringSettings | None = None,
                out_dir=None, machine: dict | None = None, scheduler: str | None = None,
                vtu: bool = False, progress: bool = True, plots: bool = True,
                mechanics: bool = False, bed: BedBuilder | None = None) -> SinteringRun:
@@ -239,7 +239,7 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     """
     t0 = time.perf_counter()
     material = load_material(material) if isinstance(material, str) else material
-    s = settings or SinterSettings()
+    s = settings or SinteringSettings()
     lim = dict(DEFAULT_MACHINE.model_dump(), **(machine or {}))
     root = make_out_dir(out_dir) if out_dir is not None else None
     vtu_dir = inside(root, "vtu") if (vtu and root is not None) else None
@@ -282,7 +282,7 @@ def thermal_for_mechanics(material: Material, power_W: float, speed_mm_s: float,
     until the last requested snapshot), so material that solidifies late is born in
     its own step.
     """
-    s = sinter_settings or SinterSettings()
+    s = sinter_settings or SinteringSettings()
     m = mech or MechanicsSettings()
     t_scan = s.track_length_m / (require_positive("speed_mm_s", speed_mm_s) * 1e-3)
     snaps = tuple(f * t_scan for f in m.snapshot_fractions) + tuple(t_scan + 1e-3 * c for c in m.cooling_ms)

@@ -61,7 +61,7 @@ def _edges(vals, default_half):
     return {a: (b, c) for a, b, c in zip(v, lo, hi)}
 
 
-def plot_window(window: SpreadingWindow, path) -> str:
+def plot_spreading_window(window: SpreadingWindow, path) -> str:
     """The spreading window in the (speed, thickness) plane: acceptable cells shaded, criteria printed."""
     pts = window.points
     ex = _edges({p["speed_m_s"] for p in pts}, 0.05)
@@ -125,7 +125,7 @@ def write_window_report(rows: Iterable[Mapping], out_dir, criteria=None, *, spee
                                                          inside(root, "spreading_density_vs_thickness.png"))}
     for m, w in windows.items():
         safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in m)
-        files[f"window_{m}"] = plot_window(w, inside(root, f"spreading_window_{safe}.png"))
+        files[f"window_{m}"] = plot_spreading_window(w, inside(root, f"spreading_window_{safe}.png"))
     data = next(iter(windows.values())) if len(windows) == 1 else {"windows": windows}
     files["json"] = str(write_json(inside(root, "spreading_window.json"), data))
     return files

@@ -126,7 +126,7 @@ def _window_cells(w: dict | None) -> dict:
 
 
 def _heterogeneous_section(study: dict) -> str:
-    """Homogeneous and mapped-layer windows side by side, and the along-track spread of the pools."""
+    """Homogeneous and mapped-layer windows side by side, and the pools' variation along the track."""
     parts = ["<h2>Stage 2 on the spread layers themselves (mapped beds)</h2>",
              "<p>Each layer's particle state is mapped onto the thermal mesh (local solid fraction, "
              "conductivity, heat capacity and attenuation); the reference porosity is the layer's own mean, "
@@ -147,7 +147,7 @@ def _heterogeneous_section(study: dict) -> str:
         side.append({"bed": f"mapped {name} layer (porosity {h['porosity']:.3f})",
                      "layer (u m/s, t mm)": f"{lay['speed_m_s']:g}, {lay['layer_thickness_mm']:g}",
                      **_window_cells(h.get("window")),
-                     **{k: v for k, v in h.get("track_spread", {}).items()}})
+                     **{k: v for k, v in h.get("along_track_variation", {}).items()}})
     cols = ["bed", "layer (u m/s, t mm)", "window E_P (J/mm²)", "window by risk E_P (J/mm²)",
             "contour E_P (J/mm²)", "interior E_P (J/mm²)", "max hatch (mm)", "mean_depth_sd_mm", "mean_lack_of_fusion_fraction", "mean_over_sintering_fraction"]
     parts.append(_table(side, cols))

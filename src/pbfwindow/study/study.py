@@ -25,7 +25,7 @@ from ..io import out_dir as make_out_dir
 from ..materials import load_material
 from ..sintering.calibration import apply_calibration
 from ..sintering.laser import DEFAULT_MACHINE
-from ..sintering.track import SinterSettings, run_sinter
+from ..sintering.track import SinteringSettings, run_sinter
 from ..spreading.study import run_spreading_study
 from ..spreading.window import SpreadingWindow
 from .report import write_report
@@ -52,8 +52,8 @@ class SinteringSection(BaseModel):
     calibration: Optional[str] = None
     fallback_layer_thickness_mm: float = Field(0.13, gt=0)
     haz_outer_C: Optional[float] = None
-    # also run the sweep on the spread layers themselves, mapped onto the thermal mesh
-    # (issue 7): the optimal layer and a poor one, windows side by side with the homogeneous bed
+    # also run the sweep on the spread layers themselves, mapped onto the thermal mesh:
+    # the optimal layer and a poor one, windows side by side with the homogeneous bed
     heterogeneous: bool = False
     poor_layer: Optional[tuple[float, float]] = None  # (speed_m_s, thickness_mm); None: fastest, thinnest
     smoothing_mm: Optional[float] = Field(None, gt=0)  # mapping smoothing length; None: the layer's D50
@@ -118,7 +118,7 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
         variants.append(("tap", mat.porosity))
     stage2 = {}
     for name, porosity in variants:
-        s = SinterSettings(layer_thickness_m=t_opt * 1e-3, mesh=case.sintering.mesh, porosity=porosity,
+        s = SinteringSettings(layer_thickness_m=t_opt * 1e-3, mesh=case.sintering.mesh, porosity=porosity,
                            haz_outer_C=case.sintering.haz_outer_C)
         # e.g. no window at this thickness: reported with its melt pools, no crash
         stage2[name] = {"porosity": porosity,
@@ -152,7 +152,7 @@ def pick_layers(rows: list[dict], window: SpreadingWindow | dict,
 
     optimal: the optimal (speed, thickness) of the spreading window (absent if none);
     poor: the given (speed, thickness), else a fast spread of a thin layer: the fastest
-    speed tested, at the thinnest thickness tested at that speed (issue 7).
+    speed tested, at the thinnest thickness tested at that speed.
     """
     def at(u, t):
         hits = [r for r in rows if abs(r["speed_m_s"] - u) < 1e-9 and abs(r["layer_thickness_mm"] - t) < 1e-9]
@@ -177,8 +177,9 @@ def pick_layers(rows: list[dict], window: SpreadingWindow | dict,
     return out
 
 
-def _track_spread(rows: list[dict]) -> dict:
-    """Means over the sweep of the along-track spread of the melt pool."""
+def _along_track_variation(rows: list[dict]) -> dict:
+    """The melt pool's variation along the track, averaged over the sweep: mean depth and width
+    SD, mean shares of the track not fused through (d < t) and over-sintered (d > 2 t)."""
     keys = ("depth_sd_mm", "width_sd_mm", "lack_of_fusion_fraction", "over_sintering_fraction")
     return {f"mean_{k}": float(np.mean([float(r[k]) for r in rows])) for k in keys if rows and k in rows[0]}
 
@@ -212,7 +213,7 @@ def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes
                  "packing_fraction": r["packing_fraction"], "density_mean_g_cm3": r["density_mean_g_cm3"],
                  "density_sd_g_cm3": r["density_sd_g_cm3"], "state": str(state)}
         porosity = 1.0 - float(r["packing_fraction"])   # the layer's own mean: only heterogeneity differs
-        s = SinterSettings(layer_thickness_m=r["layer_thickness_mm"] * 1e-3, mesh=case.sintering.mesh,
+        s = SinteringSettings(layer_thickness_m=r["layer_thickness_mm"] * 1e-3, mesh=case.sintering.mesh,
                            porosity=porosity, haz_outer_C=case.sintering.haz_outer_C)
         entry = {"layer": layer, "porosity": porosity,
                  **_sinter_or_report(mat, case, s, inside(root, f"sintering_layer_{name}"), progress, state, sm)}
@@ -222,6 +223,6 @@ def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes
         # the reference it is compared with, side by side: the homogeneous bed of its thickness and porosity
         entry["homogeneous"] = _sinter_or_report(mat, case, s, inside(root, f"sintering_layer_{name}_homogeneous"),
                                                  progress, None, None)
-        entry["track_spread"] = _track_spread(entry["rows"])
+        entry["along_track_variation"] = _along_track_variation(entry["rows"])
         out[name] = entry
     return out

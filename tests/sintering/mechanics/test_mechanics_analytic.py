@@ -1,4 +1,4 @@
-"""Analytic thermo-elastic solutions (issue 6 verification)."""
+"""Analytic thermo-elastic solutions (verification of the stress model)."""
 
 import numpy as np
 import pytest

@@ -6,14 +6,14 @@ from scipy.integrate import quad
 
 from pbfwindow.errors import InputError
 from pbfwindow.sintering.melt_pool import section_extents
-from pbfwindow.sintering.track import SinterSettings, simulate_track, track_setup
+from pbfwindow.sintering.track import SinteringSettings, simulate_track, track_setup
 from pbfwindow.sintering.thermal import Beam, simulate
 from pbfwindow.sintering.thermal.bed import CAPACITY_FLOOR, BedField
 from pbfwindow.sintering.thermal.mesh import Mesh
 from pbfwindow.sintering.thermal.solver import _nodal_sizes
 from pbfwindow.sintering.thermal.source import depth_profile
 
-SET = SinterSettings(track_length_m=1.8e-3)
+SET = SinteringSettings(track_length_m=1.8e-3)
 P, V = 20.0, 3000.0
 
 

@@ -3,13 +3,13 @@
 import pytest
 
 from pbfwindow.sintering.melt_pool import melt_pool_metrics
-from pbfwindow.sintering.track import SinterSettings, beam_of
+from pbfwindow.sintering.track import SinteringSettings, beam_of
 from pbfwindow.sintering.thermal import BedProperties, build_mesh, simulate, single_track
 
 
 @pytest.mark.parametrize("P,v", [(25.0, 2.0), (16.0, 1.0)])
 def test_margin_doubled(peek, P, v):
-    s = SinterSettings()
+    s = SinteringSettings()
     beam = beam_of(peek, s)
     props = BedProperties.from_material(peek)
     path = single_track(P, v, 2.4e-3)

@@ -2,13 +2,13 @@
 
 import pytest
 
-from pbfwindow.sintering.track import SinterSettings, simulate_track
+from pbfwindow.sintering.track import SinteringSettings, simulate_track
 
 
 @pytest.mark.slow
 def test_halving_converged_mesh(peek):
-    base = SinterSettings(mesh="converged", track_length_m=1.8e-3)
-    half = SinterSettings(mesh=tuple(s / 2 for s in base.mesh), track_length_m=1.8e-3)
+    base = SinteringSettings(mesh="converged", track_length_m=1.8e-3)
+    half = SinteringSettings(mesh=tuple(s / 2 for s in base.mesh), track_length_m=1.8e-3)
     a, _ = simulate_track(peek, 20.0, 3000.0, base)
     b, _ = simulate_track(peek, 20.0, 3000.0, half)
     assert b.depth_m == pytest.approx(a.depth_m, rel=0.05)
@@ -19,6 +19,6 @@ def test_halving_converged_mesh(peek):
 def test_reference_mesh_underestimates_surface_peak(peek):
     """The coarse z spacing of the reference mesh averages the steep Beer-Lambert
     profile over the top element: its peak is lower than the converged one."""
-    ref, _ = simulate_track(peek, 25.0, 2000.0, SinterSettings(mesh="reference", track_length_m=1.8e-3))
-    conv, _ = simulate_track(peek, 25.0, 2000.0, SinterSettings(mesh="converged", track_length_m=1.8e-3))
+    ref, _ = simulate_track(peek, 25.0, 2000.0, SinteringSettings(mesh="reference", track_length_m=1.8e-3))
+    conv, _ = simulate_track(peek, 25.0, 2000.0, SinteringSettings(mesh="converged", track_length_m=1.8e-3))
     assert conv.peak_temperature_C > ref.peak_temperature_C + 5.0

@@ -1,4 +1,4 @@
-"""Analytic single-contact checks of the contact law (issue 3, verification)."""
+"""Analytic single-contact checks of the contact law (verification)."""
 
 import math
 

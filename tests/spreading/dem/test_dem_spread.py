@@ -1,4 +1,4 @@
-"""The spreading scenario end to end on small beds (issue 3)."""
+"""The spreading scenario end to end on small beds."""
 
 import json
 

@@ -179,7 +179,7 @@ def test_two_ranks_match_one(lmp, tmp_path):
 
 
 def test_jkr_collision_matches_builtin_engine(lmp, tmp_path):
-    """Cross-validation (issue 5): the same PEEK JKR collision in pbfwindow.spreading.dem and in LAMMPS."""
+    """Cross-validation: the same PEEK JKR collision in pbfwindow.spreading.dem and in LAMMPS."""
     eng = pytest.importorskip("pbfwindow.spreading.dem.engine")
     params = pytest.importorskip("pbfwindow.spreading.dem.params")
     v, dt = 0.2, 2e-9

@@ -6,7 +6,7 @@ from ...io import read_json
 from ...materials import load_material
 from ...sintering.calibration import apply_calibration
 from ...sintering.laser import DEFAULT_MACHINE, SPOT_DIAMETER_MM, spot_radius_m
-from ...sintering.track import SinterSettings
+from ...sintering.track import SinteringSettings
 from ...sintering.window import LaserWindow
 from ...spreading.window import SpreadingWindow
 
@@ -42,7 +42,7 @@ def sinter_inputs(args):
     mat = load_material(args.material)
     if args.calibration:
         mat = apply_calibration(mat, read_json(args.calibration, "--calibration"))
-    s = SinterSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh,
+    s = SinteringSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh,
                        spot_radius_m=spot_radius_m(args.spot_diameter_mm),
                        porosity=args.porosity, haz_outer_C=args.haz_outer_C)
     machine = {k: v for k, v in (("power_max_W", args.power_max_W), ("speed_min_mm_s", args.speed_min_mm_s),

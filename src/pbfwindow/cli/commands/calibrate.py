@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ...io import inside, out_dir, write_json
 from ...sintering.calibration import calibrate, read_reference
-from ...sintering.track import SinterSettings
+from ...sintering.track import SinteringSettings
 from ._common import add_material
 
 NAME = "calibrate"
@@ -24,7 +24,7 @@ def add_arguments(p):
 
 def run(args) -> int:
     ref = read_reference(args.reference)
-    s = SinterSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh)
+    s = SinteringSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh)
     cal = calibrate(ref, args.material, fit_absorptivity=args.fit_absorptivity, settings=s)
     path = write_json(inside(out_dir(args.out), "calibration.json"), cal)
     print(f"beta = {cal['attenuation_per_m']:.1f} 1/m (penetration {cal['penetration_depth_mm']:.4f} mm), "

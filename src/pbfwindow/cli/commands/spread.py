@@ -1,4 +1,4 @@
-"""`pbfwindow spread`: one DEM roller-spreading run (issue 3)."""
+"""`pbfwindow spread`: one DEM roller-spreading run (pile, settle, spread, settle, layer)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Thermo-mechanics of the sintered track: thermal stress and distortion (METHOD 3.1, issue 6).
+"""Thermo-mechanics of the sintered track: thermal stress and distortion (METHOD 3.1).
 
 Sequentially coupled to the thermal model: the temperature history on the same
 hexahedral mesh drives a quasi-static linear thermo-elastic solve with element

@@ -1,6 +1,6 @@
 """Quasi-static linear thermo-elasticity on the thermal hex mesh, with element birth.
 
-The model (METHOD 3.1, issue 6):
+The model (METHOD 3.1):
 * trilinear hexahedra, 2x2x2 Gauss (exact for the box elements of the tensor
   mesh), small strain, isotropic Hooke's law plus the thermal strain
   eps_th = int_{T_ref}^{T} alpha dT on the normal components;

@@ -1,9 +1,9 @@
 """Closed-form reference: the moving Gaussian + Beer-Lambert source in a
 semi-infinite body with constant properties and an adiabatic surface.
 
-Used to verify the FEM solver (tests/thermal/test_thermal_analytic.py) and as a cheap
+Used to verify the FEM solver (tests/sintering/thermal/test_thermal_analytic.py) and as a cheap
 sanity estimate beside the full model.  Superposition of instantaneous
-deposits: the Gaussian spot (variance r^2/4 per axis) spreads to variance
+deposits: the Gaussian spot (variance r^2/4 per axis) widens to variance
 r^2/4 + 2 alpha s after a time s; the exponential in depth diffuses with its
 image about the surface (adiabatic), which has the closed form
 

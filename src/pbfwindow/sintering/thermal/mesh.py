@@ -17,7 +17,7 @@ from ...errors import InputError, require_positive
 
 #: Fine-mesh spacings (dx, dy, dz) in metres.  'reference' is METHOD 3.4's mesh;
 #: 'converged' is fine enough that w, d, T_max change < 0.5 % on refinement
-#: (see benchmarks/bench_sinter.py and tests/thermal/test_mesh_convergence.py).
+#: (see benchmarks/bench_sinter.py and tests/sintering/thermal/test_mesh_convergence.py).
 MESH_PRESETS = {
     "reference": (30e-6, 30e-6, 50e-6),
     "converged": (30e-6, 30e-6, 10e-6),
@@ -96,7 +96,7 @@ def build_mesh(path_bbox: tuple[float, float, float, float], spacing_m: tuple[fl
     falls below 1 % of its peak) and a depth covering the melt pool (the larger
     of 3 layers and 4 optical penetration depths).  Coarse cells then reach
     `margin_m` further, where the far faces no longer matter
-    (tests/thermal/test_domain.py shows it).
+    (tests/sintering/thermal/test_domain.py shows it).
     """
     dx, dy, dz = (require_positive(f"mesh spacing {a} (m)", s) for a, s in zip("xyz", spacing_m))
     r = require_positive("spot radius (m)", spot_radius_m)

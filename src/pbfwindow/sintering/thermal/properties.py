@@ -9,9 +9,9 @@ Modelling choices (documented in docs/thermal.md):
 * Heat capacity per unit of the ORIGINAL (mesh) volume stays rho_powder * c_p(T):
   the mesh does not shrink as the powder densifies, so raising the density of a
   cell would create mass that was never there.  Energy is then conserved exactly
-  by the enthalpy formulation (tests/thermal/test_energy.py).
+  by the enthalpy formulation (tests/sintering/thermal/test_energy.py).
 * Latent heat and crystallinity are left out as in the reference model;
-  `latent_heat_J_kg` adds an optional melting enthalpy spread uniformly over the
+  `latent_heat_J_kg` adds an optional melting enthalpy distributed uniformly over the
   melting range (off by default).
 """
 

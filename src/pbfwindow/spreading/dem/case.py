@@ -1,6 +1,6 @@
 """The spreading case: every input of one DEM spreading run, validated, with defaults.
 
-Defaults are the benchmark case of issue 3 (METHOD 2.1 leaves L, w and D open):
+Defaults are the DEM benchmark case (benchmarks/bench_dem.py; METHOD 2.1 leaves L, w and D open):
 bed 3 mm x 0.5 mm (w ~ 10.7 D50), roller 5 mm, gap 0.13 mm, 0.2 m/s, 5 rad/s,
 3000 pile particles.  Load from TOML with `SpreadCase.from_toml(path)`; every
 key is a field name below.
