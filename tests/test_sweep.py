@@ -48,7 +48,6 @@ def test_changed_input_not_reused(tmp_path):
 
 
 def test_dask_local_cluster_two_workers(tmp_path):
-    pytest.importorskip("dask.distributed")
     out = run_points(square, [{"x": i} for i in range(5)], tmp_path, scheduler="local",
                      workers=2, progress=False)
     assert [r["y"] for r in out.results] == [0, 1, 4, 9, 16]

@@ -71,24 +71,27 @@ def test_killed_study_resumes(tmp_path, coarse_material, tiny_case):
             "--case", str(case), "--scheduler", "none", "--out", str(out), "--quiet"]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
-    while time.time() < deadline and not list((out / "points").glob("*.json")) if (out / "points").exists() \
-            else time.time() < deadline:
-        time.sleep(0.2)
-        if proc.poll() is not None:
+    while time.time() < deadline and proc.poll() is None:
+        if (out / "points").exists() and list((out / "points").glob("*.json")):
             break
-    os.kill(proc.pid, signal.SIGKILL) if proc.poll() is None else None
+        time.sleep(0.05)
+    assert proc.poll() is None, "the study ended before it could be killed: nothing to resume"
+    os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    done = len(list((out / "points").glob("*.json")))
-    assert 1 <= done <= 3
-    assert not (out / "spreading_window.json").exists() or done == 3
-    subprocess.run(argv, check=True, timeout=600)
-    assert len(list((out / "points").glob("*.json"))) == 3
+    stored = {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.json")}
+    # killed with points still to run (else this would not test resume)
+    assert 1 <= len(stored) < 3, stored
+    assert not (out / "spreading_window.json").exists()
+    rerun = subprocess.run(argv, check=True, timeout=600, capture_output=True, text=True)
+    # the rerun takes the stored points as they are and runs only the rest
+    assert f"({len(stored)} reused, 0 failed)" in rerun.stdout, rerun.stdout
+    after = {p.name: p.stat().st_mtime_ns for p in (out / "points").glob("*.json")}
+    assert len(after) == 3 and all(after[name] == mtime for name, mtime in stored.items())
     assert len(list(csv.DictReader(open(out / "spreading.csv")))) == 3
 
 
 @pytest.mark.slow
 def test_two_dask_workers(tmp_path, coarse_material, tiny_case, loose_criteria):
-    pytest.importorskip("dask.distributed")
     res = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
                               thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria, out_dir=tmp_path,
                               scheduler="local", workers=2, progress=False)

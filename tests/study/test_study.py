@@ -29,12 +29,18 @@ def test_study_end_to_end(tmp_path, coarse_material, tiny_case, loose_criteria):
     assert saved["layer_thickness_mm"] == study["layer_thickness_mm"]
     html = (tmp_path / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 3 and "Every input" in html and "pbfwindow" in html
+    # both beds have a window at the optimal thickness; nothing went wrong
+    assert study["notes"] == []
+    windows = {}
     for name in ("measured", "tap"):
         s2 = study["sintering"][name]
-        if "window" in s2:     # a looser powder conducts less: its window lies at lower E_P
-            assert s2["window"]["layer_thickness_mm"] == pytest.approx(0.15)
-        else:
-            assert s2["error"] in " ".join(study["notes"])
+        assert "error" not in s2 and s2["window"]["layer_thickness_mm"] == pytest.approx(0.15)
+        windows[name] = s2["window"]["bounds"]
+    # the spread layer is looser than the tapped powder (porosity 0.73 vs 0.68): it conducts
+    # less, so its window lies at lower E_P
+    assert study["sintering"]["measured"]["porosity"] > study["sintering"]["tap"]["porosity"]
+    assert windows["measured"]["energy_density_min_J_mm2"] < windows["tap"]["energy_density_min_J_mm2"]
+    assert windows["measured"]["energy_density_max_J_mm2"] < windows["tap"]["energy_density_max_J_mm2"]
 
 
 def test_study_cli_bad_case(tmp_path, capsys):
@@ -72,11 +78,10 @@ def test_study_heterogeneous_layers_side_by_side(tmp_path, coarse_material, tiny
         assert h["porosity"] == pytest.approx(1 - h["layer"]["packing_fraction"])
         assert len(h["rows"]) == 10 and "depth_sd_mm" in h["rows"][0]
         assert 0.0 <= h["along_track_variation"]["mean_lack_of_fusion_fraction"] <= 1.0
-        assert ("window" in h) != ("error" in h)
+        assert "window" in h and "error" not in h          # this tiny case has a window on both layers
         hom = h["homogeneous"]        # the reference: homogeneous bed of the layer's t and porosity
-        assert len(hom["rows"]) == 10 and ("window" in hom) != ("error" in hom)
-        if "window" in hom:
-            assert hom["window"]["layer_thickness_mm"] == pytest.approx(h["layer"]["layer_thickness_mm"])
+        assert len(hom["rows"]) == 10 and "window" in hom and "error" not in hom
+        assert hom["window"]["layer_thickness_mm"] == pytest.approx(h["layer"]["layer_thickness_mm"])
     html = (tmp_path / "report.html").read_text()
     assert "mapped optimal layer" in html and "mapped poor layer" in html
     with pytest.raises(InputError, match="poor_layer"):

@@ -32,11 +32,11 @@ def test_field_matches_analytic(run, depth):
     i, j, k = np.argmin(abs(x - 0.9e-3)), np.argmin(abs(y)), np.argmin(abs(z - depth))
     fem = res.T_C[i, j, k] - 330.0
     ana = temperature_rise(x[i], y[j], z[k], res.end_time_s, **kw)
-    assert fem == pytest.approx(ana, rel=0.02)
+    assert fem == pytest.approx(ana, rel=3.5e-3)      # 0.17-0.31 % measured
 
 
 @pytest.mark.parametrize("depth", [0.0, 0.1e-3])
-def test_peak_rise_within_2_percent(run, depth):
+def test_peak_rise_within_half_a_percent(run, depth):
     res, kw = run
     x, y, z = res.mesh.x, res.mesh.y, res.mesh.z
     i, j, k = np.argmin(abs(x - 0.9e-3)), np.argmin(abs(y)), np.argmin(abs(z - depth))
@@ -45,9 +45,12 @@ def test_peak_rise_within_2_percent(run, depth):
                           bounds=(t_pass - 0.5e-3, min(t_pass + 1.5e-3, res.end_time_s)), method="bounded",
                           options={"xatol": 1e-7})
     ana_peak = -opt.fun
-    assert res.T_peak_C[i, j, k] - 330.0 == pytest.approx(ana_peak, rel=0.02)
-    # and the comparison is not trivially loose: conduction matters in this case
-    assert ana_peak > 1.05 * (res.T_C[i, j, k] - 330.0) or depth > 0
+    fem_peak = res.T_peak_C[i, j, k] - 330.0
+    assert fem_peak == pytest.approx(ana_peak, rel=5e-3)      # 0.26-0.44 % measured
+    # and the comparison is not trivially loose: conduction matters in this case, the FEM
+    # peak lies much nearer the conducting solution than the adiabatic one (k -> 0)
+    adiabatic = temperature_rise(x[i], y[j], z[k], res.end_time_s, **dict(kw, conductivity_W_mK=1e-9))
+    assert abs(fem_peak - ana_peak) < 0.5 * abs(adiabatic - ana_peak)
 
 
 def test_analytic_adiabatic_limit():

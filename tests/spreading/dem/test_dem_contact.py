@@ -27,7 +27,7 @@ def _binary(par, e_pair, v=0.1, dt=2e-9, steps=30000):
 def test_binary_collision_restitution(make_table, peek_table, e):
     par = make_table(peek_table, e=e, w=0.0)
     got = _binary(par, e)
-    assert abs(got - e) / e < 0.02, (got, e)
+    assert abs(got - e) / e < 1e-3, (got, e)        # 0.03-0.07 % measured
 
 
 @pytest.mark.parametrize("e", [0.2730, 0.0847])
@@ -37,7 +37,7 @@ def test_wall_impact_restitution(make_table, peek_table, e):
             gravity=[0, 0, 0])
     d.set_body_velocity(v=np.array([[0, 0, -0.1]]))
     d.run(20000)
-    assert abs(d.bv[0, 2] / 0.1 - e) / e < 0.02
+    assert abs(d.bv[0, 2] / 0.1 - e) / e < 1e-3      # 0.02-0.03 % measured
 
 
 def _quasistatic(par_row, R_, deltas):

@@ -63,16 +63,22 @@ def test_periodic_cluster_keeps_contacts_and_forces(peek_table):
 
 
 def test_results_do_not_depend_on_thread_count(peek_table):
+    """The same packing on 1 and on 2 threads ends bit-identical (race-free kernels)."""
     import numba
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip(f"numba has {numba.config.NUMBA_NUM_THREADS} thread(s) here: nothing to compare")
     pos, r = _packing(120, seed=8)
-    out = []
-    for th in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
-        numba.set_num_threads(th)
-        d = Dem(pos, r, 1300, np.zeros(len(r), int), peek_table, width_m=W, time_step_s=2e-8)
-        d.parallel_min_spheres = 0
-        d.run(3000)
-        out.append(d.bx.copy())
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    out, seen = [], {}
+    try:
+        for th in (1, 2):
+            numba.set_num_threads(th)
+            d = Dem(pos, r, 1300, np.zeros(len(r), int), peek_table, width_m=W, time_step_s=2e-8)
+            d.parallel_min_spheres = 0        # else run() drops to 1 thread below 1500 moving spheres
+            d.run(3000, callback=lambda eng, th=th: seen.setdefault(th, set()).add(numba.get_num_threads()))
+            out.append(d.bx.copy())
+    finally:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    assert seen == {1: {1}, 2: {2}}           # the runs really used 1 and 2 threads
     assert np.array_equal(out[0], out[1])
 
 

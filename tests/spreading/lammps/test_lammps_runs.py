@@ -180,8 +180,8 @@ def test_two_ranks_match_one(lmp, tmp_path):
 
 def test_jkr_collision_matches_builtin_engine(lmp, tmp_path):
     """Cross-validation: the same PEEK JKR collision in pbfwindow.spreading.dem and in LAMMPS."""
-    eng = pytest.importorskip("pbfwindow.spreading.dem.engine")
-    params = pytest.importorskip("pbfwindow.spreading.dem.params")
+    from pbfwindow.spreading.dem import engine as eng
+    from pbfwindow.spreading.dem import params
     v, dt = 0.2, 2e-9
     d = eng.Dem([[0.0, 0.25e-3, 1e-3], [2 * R0 + 2e-8, 0.25e-3, 1e-3]], [R0, R0], 1300.0, [0, 0],
                 params.pair_table(params.load_dem("peek")), width_m=0.5e-3, time_step_s=dt,
