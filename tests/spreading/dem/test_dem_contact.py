@@ -45,7 +45,7 @@ def _quasistatic(par_row, R_, deltas):
     h = np.zeros(HIST)
     out = []
     for dl in deltas:
-        r = contact(0.0, 0.0, 1.0, dl, R_, R_, R_ / 2, 1e-12, 0.0, 0.0, 0.0, 0.0, 0.0,
+        r = contact(0.0, 0.0, 1.0, dl, R_, R_, R_ / 2, 1e-12, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                     0.0, 0.0, 0.0, par_row, 0, 1e-9, h)
         out.append(r[2] if r[9] else 0.0)
     return np.array(out)
@@ -74,7 +74,7 @@ def test_jkr_pulloff_force_and_curve(make_table, peek_table):
     F = 4 * E * a**3 / (3 * Rs) - np.sqrt(8 * math.pi * w * E * a**3)
     h = np.zeros(HIST)
     h[6] = 1.0
-    got = np.array([contact(0., 0., 1., x, R, R, Rs, 1e-12, 0., 0., 0., 0., 0., 0., 0., 0., row,
+    got = np.array([contact(0., 0., 1., x, R, R, Rs, 1e-12, 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., row,
                             0, 1e-9, h)[2] for x in dl])
     assert np.allclose(got, F, rtol=1e-6, atol=1e-9 * fc)
     ainv = np.array([jkr_contact_radius(x, Rs, E, w) for x in dl])
@@ -211,3 +211,39 @@ def test_rolling_epsd_stops_a_rolling_sphere(make_table, peek_table):
     assert abs(acc + 5 / 7 * mur * 9.81) / (5 / 7 * mur * 9.81) < 0.05
     d.run(200000)
     assert abs(d.bv[0, 0]) < 1e-3 * v0
+
+
+def _oblique(par, steps_per_contact, vn=0.2, vt=0.2, spin=-2.0):
+    """Sphere hitting the substrate obliquely with backspin: contact-point velocity ratio."""
+    from pbfwindow.spreading.dem.params import P_G
+    E = par[0, 1, P_E]
+    m = RHO * 4 / 3 * math.pi * R**3
+    t_c = 2.868 * (m**2 / (R * E**2 * vn)) ** 0.2        # Hertz contact duration
+    dt = t_c / steps_per_contact
+    d = Dem([[0, 0.1e-3, R + 1e-9]], [R], RHO, [0], par, width_m=0.5e-3, time_step_s=dt,
+            gravity=[0, 0, 0])
+    w_y = spin * vt / R
+    d.set_body_velocity(v=np.array([[vt, 0, -vn]]), omega=np.array([[0, w_y, 0]]))
+    d.run(int(3 * steps_per_contact))
+    out = d.bv[0, 0] - R * d.body_omega()[0, 1]
+    return out / (vt - R * w_y), d.bv[0, 2] / vn
+
+
+def test_oblique_impact_tangential_response_converges(make_table, peek_table):
+    """Half-step velocities in the spring and the elastic-only spring while sliding: the
+    rebound's contact-point ratio at 50 steps per contact is within 3 % of its converged
+    value (the full-step update was 13 % off), and it converges with dt."""
+    par = make_table(peek_table, e=0.5, mu=0.4, mur=0.0, w=0.0)
+    ref, en = _oblique(par, 4000)
+    assert 0.45 < en < 0.55                       # normal restitution unaffected
+    err = [abs(_oblique(par, n)[0] - ref) / abs(ref) for n in (50, 200)]
+    assert err[0] < 0.03, err
+    assert err[1] < err[0] and err[1] < 0.005, err
+
+
+def test_sticking_impact_reverses_contact_point_velocity(make_table, peek_table):
+    """With mu -> large the contact sticks: the Mindlin spring stores elastic energy and
+    returns part of it, so the contact-point velocity reverses (ratio < 0, > -1)."""
+    par = make_table(peek_table, e=0.5, mu=10.0, mur=0.0, w=0.0)
+    ratio, _ = _oblique(par, 400)
+    assert -1.0 < ratio < 0.0, ratio

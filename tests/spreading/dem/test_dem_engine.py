@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pbfwindow.spreading.dem.engine import BlowUpError, Dem
+from pbfwindow.spreading.dem.engine import BlowUpError, Dem, Walls
 from pbfwindow.spreading.dem.factory import deposit
 from pbfwindow.spreading.dem.params import rayleigh_time_step
 from pbfwindow.errors import InputError
@@ -105,3 +105,24 @@ def test_particles_leaving_the_domain_are_counted(peek_table):
     d.max_speed = 100.0
     d.run(400)
     assert d.lost == 1 and d.bactive[0] == 0
+
+
+def test_one_step_chunks_rebuild_the_list(peek_table):
+    """run(1) repeated equals one run(n): the displacement trigger rebuilds the list
+    whatever the chunk, so fast spheres never pass through each other."""
+    def pair():
+        pos = [[0.0, 0.25e-3, 1e-3], [4 * 25e-6, 0.25e-3, 1e-3]]
+        d = Dem(pos, [25e-6, 25e-6], 1300.0, [0, 0], peek_table, width_m=0.5e-3,
+                time_step_s=2e-9, gravity=[0, 0, 0], walls=Walls(substrate=False))
+        d.set_body_velocity(v=np.array([[0.5, 0, 0], [-0.5, 0, 0]]))
+        return d
+    a, b = pair(), pair()
+    n = 120_000
+    a.run(n)
+    for _ in range(n // 1000):
+        for _ in range(1000):
+            b.run(1)
+    assert a.bv[0, 0] < 0 < a.bv[1, 0]            # they bounced
+    np.testing.assert_allclose(b.bx, a.bx, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(b.bv, a.bv, rtol=1e-9, atol=1e-15)
+    assert b.rebuilds > 3

@@ -88,12 +88,13 @@ def jkr_force(a, R, E, w):
 
 @njit(cache=True, fastmath=FM)
 def contact(nx, ny, nz, delta, li, lj, Reff, meff, inv_Ii, inv_Ij,
-            vx, vy, vz, wx, wy, wz, par, rolling_model, dt, h):
+            vx, vy, vz, hx, hy, hz, wx, wy, wz, par, rolling_model, dt, h):
     """Force on i and torques on i and j of one contact; updates history row h.
 
     n points from j to i; delta = overlap (>0 compressed); li, lj = distances
     from the centres to the contact point; v = relative velocity of i's surface
-    w.r.t. j's at the contact; w = omega_i - omega_j; par = pair-table row.
+    w.r.t. j's at the contact (predicted full step: damping), hv = the same at the
+    half step (the spring's increment); w = omega_i - omega_j; par = pair-table row.
     Returns (fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, in_contact).
     """
     E = par[P_E]
@@ -138,9 +139,10 @@ def contact(nx, ny, nz, delta, li, lj, Reff, meff, inv_Ii, inv_Ij,
         x0 *= s
         x1 *= s
         x2 *= s
-    x0 += vtx * dt
-    x1 += vty * dt
-    x2 += vtz * dt
+    hn = hx * nx + hy * ny + hz * nz
+    x0 += (hx - hn * nx) * dt
+    x1 += (hy - hn * ny) * dt
+    x2 += (hz - hn * nz) * dt
     kt = 8.0 * G * a
     etat = -2.0 * SQ56 * beta * math.sqrt(kt * meff)
     ftx = -kt * x0 - etat * vtx
@@ -153,10 +155,10 @@ def contact(nx, ny, nz, delta, li, lj, Reff, meff, inv_Ii, inv_Ij,
         ftx *= s
         fty *= s
         ftz *= s
-        if kt > 0.0:
-            x0 = -ftx / kt
-            x1 = -fty / kt
-            x2 = -ftz / kt
+        if kt > 0.0:   # sliding: the spring keeps only the elastic part of the force
+            x0 = -(ftx + etat * vtx) / kt
+            x1 = -(fty + etat * vty) / kt
+            x2 = -(ftz + etat * vtz) / kt
     h[0], h[1], h[2] = x0, x1, x2
     fx = fn * nx + ftx
     fy = fn * ny + fty

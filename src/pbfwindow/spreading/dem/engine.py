@@ -157,6 +157,8 @@ class Dem:
         self.bt = np.zeros((nb, 3))
         self.sv = np.zeros((n, 3))
         self.sw = np.zeros((n, 3))
+        self.svh = np.zeros((n, 3))
+        self.swh = np.zeros((n, 3))
         self.sarm = np.zeros((n, 3))
         self.sinvm = np.where(self.bfixed[self.sbody] != 0, 0.0, 1.0 / self.bm[self.sbody])
         self.sinvI = np.where(self.bfixed[self.sbody] != 0, 0.0,
@@ -290,12 +292,12 @@ class Dem:
         left = steps
         w = self.walls
         while left > 0:
-            done, ov, lost = K.advance(
+            done, ov, lost, stale = K.advance(
                 left, self.dt, self.time_s, self.gravity, self.width, self.skin,
                 self.rolling_model,
                 self.bx, self.bv, self.bL, self.bq, self.bm, self.bIp, self.bf, self.bt,
                 self.bfixed, self.bactive, self.bs, self.bisclump,
-                self.sx, self.sv, self.sw, self.srad, self.sspec, self.sbody, self.soff,
+                self.sx, self.sv, self.sw, self.svh, self.swh, self.srad, self.sspec, self.sbody, self.soff,
                 self.sarm, self.sinvm, self.sinvI, self.sf, self.st, self.sx0,
                 self.nstart, self.nj, self.hist, self.tstart, self.tslot, self.pf, self.pti,
                 self.ptj, self.whist, self.par, w.substrate, w.roller, w.roller_x0_m,
@@ -307,7 +309,7 @@ class Dem:
                 (self.bactive[self.sbody] != 0) & (self.bfixed[self.sbody] == 0)))
             self.lost += lost
             self._guard(ov)
-            if left > 0:
+            if stale:            # whatever the chunk: run(1) repeated must stay safe
                 self.rebuild()
             if callback is not None:
                 callback(self)
@@ -332,7 +334,7 @@ class Dem:
 
     # ------------------------------------------------------------------ restart
     _SAVE = ("order", "sx", "srad", "srho", "sspec", "scid", "sbody", "bs", "bm", "bx", "bv",
-             "bL", "bq", "bIp", "bfixed", "bactive", "bisclump", "soff", "bf", "bt", "sv", "sw",
+             "bL", "bq", "bIp", "bfixed", "bactive", "bisclump", "soff", "bf", "bt", "sv", "sw", "svh", "swh",
              "sarm", "sinvm", "sinvI", "sf", "st", "whist", "par", "nstart", "nj", "hist",
              "tstart", "tslot", "sx0", "domain", "gravity")
 

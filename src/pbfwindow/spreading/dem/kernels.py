@@ -4,9 +4,10 @@ Data layout (structure of arrays).  Spheres s belong to rigid bodies b (a free
 sphere is a body of one sphere; a fibre is a clump body); the spheres of body b
 are s = bs[b] .. bs[b+1]-1.  One time step is three parallel loops:
 
-1. bodies: second half-kick of the previous step, first half-kick, drift,
-   quaternion update, sphere positions and *full-step* predicted velocities
-   (v + dt a: the force evaluation never sees half-step velocities);
+1. bodies: half-kick, drift, quaternion update, sphere positions, the
+   predicted full-step velocities v + dt a / 2 (seen by the damping) and the
+   half-step velocities v^(n+1/2) (seen by the tangential spring: its increment
+   v_t dt is then exactly the surface displacement of the step, second order);
 2. spheres i over their half neighbour list (j > i): one contact per list slot,
    its force written into that slot only (race-free; history kept per slot),
    plus the wall contacts of i;
@@ -234,7 +235,7 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
             # bodies
             bx, bv, bL, bq, bm, bIp, bf, bt, bfixed, bactive, bs, bisclump,
             # spheres
-            sx, sv, sw, srad, sspec, sbody, soff, sarm, sinvm, sinvI, sf, st, sx0,
+            sx, sv, sw, svh, swh, srad, sspec, sbody, soff, sarm, sinvm, sinvI, sf, st, sx0,
             # neighbour list
             nstart, nj, hist, tstart, tslot, pf, pti, ptj,
             # walls
@@ -242,7 +243,8 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
             roller_omega, domain):
     """Advance up to nsteps; stop early when a sphere could move past skin/2 next step.
 
-    Returns (steps_done, max_overlap_ratio, n_lost_new).
+    Returns (steps_done, max_overlap_ratio, n_lost_new, list_stale): list_stale says the
+    displacement trigger fired, so the list must be rebuilt before the next step.
     """
     nb = bx.shape[0]
     n = sx.shape[0]
@@ -294,8 +296,10 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                 Lp = np.empty(3)
                 Lp[0], Lp[1], Lp[2] = Lx, Ly, Lz
                 wx, wy, wz = _omega_world(bq[b], bIp[b], Lp)
+                hwx, hwy, hwz = _omega_world(bq[b], bIp[b], bL[b])
             else:
                 wx, wy, wz = Lx / bIp[b, 0], Ly / bIp[b, 0], Lz / bIp[b, 0]
+                hwx, hwy, hwz = bL[b, 0] / bIp[b, 0], bL[b, 1] / bIp[b, 0], bL[b, 2] / bIp[b, 0]
             for s in range(bs[b], bs[b + 1]):
                 if bisclump[b] != 0:
                     rx, ry, rz = _qrot(bq[b, 0], bq[b, 1], bq[b, 2], bq[b, 3],
@@ -310,6 +314,10 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                 sv[s, 1] = pvy + wz * rx - wx * rz
                 sv[s, 2] = pvz + wx * ry - wy * rx
                 sw[s, 0], sw[s, 1], sw[s, 2] = wx, wy, wz
+                svh[s, 0] = bv[b, 0] + hwy * rz - hwz * ry
+                svh[s, 1] = bv[b, 1] + hwz * rx - hwx * rz
+                svh[s, 2] = bv[b, 2] + hwx * ry - hwy * rx
+                swh[s, 0], swh[s, 1], swh[s, 2] = hwx, hwy, hwz
                 ddx = sx[s, 0] - sx0[s, 0]
                 ddy = sx[s, 1] - sx0[s, 1]
                 ddy -= width * math.floor(ddy / width + 0.5)
@@ -370,12 +378,18 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                     sv[j, 1] + sw[j, 2] * (lj * nx) - sw[j, 0] * (lj * nz))
                 vcz = (sv[i, 2] + sw[i, 0] * (-li * ny) - sw[i, 1] * (-li * nx)) - (
                     sv[j, 2] + sw[j, 0] * (lj * ny) - sw[j, 1] * (lj * nx))
+                hcx = (svh[i, 0] + swh[i, 1] * (-li * nz) - swh[i, 2] * (-li * ny)) - (
+                    svh[j, 0] + swh[j, 1] * (lj * nz) - swh[j, 2] * (lj * ny))
+                hcy = (svh[i, 1] + swh[i, 2] * (-li * nx) - swh[i, 0] * (-li * nz)) - (
+                    svh[j, 1] + swh[j, 2] * (lj * nx) - swh[j, 0] * (lj * nz))
+                hcz = (svh[i, 2] + swh[i, 0] * (-li * ny) - swh[i, 1] * (-li * nx)) - (
+                    svh[j, 2] + swh[j, 0] * (lj * ny) - swh[j, 1] * (lj * nx))
                 Reff = ri * rj / rs
                 imi = sinvm[i]
                 imj = sinvm[j]
                 meff = 1.0 / (imi + imj)
                 res = contact(nx, ny, nz, delta, li, lj, Reff, meff, sinvI[i], sinvI[j],
-                              vcx, vcy, vcz, sw[i, 0] - sw[j, 0], sw[i, 1] - sw[j, 1],
+                              vcx, vcy, vcz, hcx, hcy, hcz, sw[i, 0] - sw[j, 0], sw[i, 1] - sw[j, 1],
                               sw[i, 2] - sw[j, 2], par[si, sspec[j]], rolling_model, dt, hist[k])
                 if res[9]:
                     pf[k, 0], pf[k, 1], pf[k, 2] = res[0], res[1], res[2]
@@ -401,8 +415,10 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                     vcx = sv[i, 0] + sw[i, 1] * (-li)
                     vcy = sv[i, 1] - sw[i, 0] * (-li)
                     vcz = sv[i, 2]
+                    hcx = svh[i, 0] + swh[i, 1] * (-li)
+                    hcy = svh[i, 1] - swh[i, 0] * (-li)
                     res = contact(0.0, 0.0, 1.0, delta, li, 0.0, ri, 1.0 / sinvm[i], sinvI[i], 0.0,
-                                  vcx, vcy, vcz, sw[i, 0], sw[i, 1], sw[i, 2], pw,
+                                  vcx, vcy, vcz, hcx, hcy, svh[i, 2], sw[i, 0], sw[i, 1], sw[i, 2], pw,
                                   rolling_model, dt, whist[i, W_SUB])
                     ovr = _add_wall_contact(res, sf, st, i, delta, ri, ovr)
             if roller_on:
@@ -420,9 +436,12 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                     vcx = sv[i, 0] + sw[i, 1] * (-li * nz) - uwx
                     vcy = sv[i, 1] + sw[i, 2] * (-li * nx) - sw[i, 0] * (-li * nz)
                     vcz = sv[i, 2] - sw[i, 1] * (-li * nx) - uwz
+                    hcx = svh[i, 0] + swh[i, 1] * (-li * nz) - uwx
+                    hcy = svh[i, 1] + swh[i, 2] * (-li * nx) - swh[i, 0] * (-li * nz)
+                    hcz = svh[i, 2] - swh[i, 1] * (-li * nx) - uwz
                     Reff = ri * roller_R / (ri + roller_R)
                     res = contact(nx, 0.0, nz, delta, li, roller_R, Reff, 1.0 / sinvm[i],
-                                  sinvI[i], 0.0, vcx, vcy, vcz, sw[i, 0], sw[i, 1] + roller_omega,
+                                  sinvI[i], 0.0, vcx, vcy, vcz, hcx, hcy, hcz, sw[i, 0], sw[i, 1] + roller_omega,
                                   sw[i, 2], pw, rolling_model, dt, whist[i, W_ROLL])
                     ovr = _add_wall_contact(res, sf, st, i, delta, ri, ovr)
         maxov = max(maxov, ovr)
@@ -472,8 +491,8 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
             bL[b, 2] += half * tz
         done = step + 1
         if disp > lim:
-            break
-    return done, maxov, lost
+            return done, maxov, lost, True
+    return done, maxov, lost, False
 
 
 @njit(cache=True, parallel=True)
