@@ -47,6 +47,12 @@ class SpreadCase(BaseModel):
     snapshots: int = Field(10, ge=0, le=10000)             # VTU snapshots during spreading
     checkpoint_interval_steps: int = Field(50_000, ge=100)
     skin_fraction: float = Field(0.2, gt=0, le=2.0)        # Verlet skin / smallest radius
+    # work proportional to what moves: bodies this far behind the roller axis whose
+    # sphere centres move slower than freeze_speed_m_s are held like the base; a free body
+    # faster than wake_speed_m_s within contact range releases them (None: never freeze)
+    freeze_lag_m: Optional[float] = Field(0.3e-3, gt=0)
+    freeze_speed_m_s: float = Field(1e-3, gt=0)
+    wake_speed_m_s: float = Field(1e-2, gt=0)
 
     @model_validator(mode="after")
     def _geometry(self):

@@ -33,6 +33,9 @@ class Walls:
     omega_rad_s: float = 0.0       # angular velocity vector = (0, -omega, 0)
 
 
+BASE, FROZEN = 1, 2     # bfixed values: held base particle, body frozen at rest (wakes)
+
+
 class BlowUpError(InputError):
     """The run became unstable: too large a time step (or initial overlaps)."""
 
@@ -160,9 +163,7 @@ class Dem:
         self.svh = np.zeros((n, 3))
         self.swh = np.zeros((n, 3))
         self.sarm = np.zeros((n, 3))
-        self.sinvm = np.where(self.bfixed[self.sbody] != 0, 0.0, 1.0 / self.bm[self.sbody])
-        self.sinvI = np.where(self.bfixed[self.sbody] != 0, 0.0,
-                              1.0 / (0.4 * smass * self.srad**2))
+        self._set_inverse_mass()
         self.sf = np.zeros((n, 3))
         self.st = np.zeros((n, 3))
         self.whist = np.zeros((n, 2, HIST))
@@ -274,6 +275,54 @@ class Dem:
                     self.bL[b] = _qrot_np(q, wb * self.bIp[b])
                 else:
                     self.bL[b] = om[b] * self.bIp[b, 0]
+
+    # ------------------------------------------------------------------ freezing
+    def body_speed(self) -> np.ndarray:
+        """Largest sphere-centre speed of each body (spin of a sphere about its own
+        centre moves nothing, so it does not count)."""
+        v = self.bv[self.sbody] + np.cross(self.body_omega()[self.sbody], self.sarm)
+        return np.maximum.reduceat(np.sqrt((v * v).sum(axis=1)), self.bs[:-1]) \
+            if self.n_spheres else np.zeros(0)
+
+    def freeze(self, bodies: np.ndarray) -> int:
+        """Hold the given free bodies like the base: no integration, and their pairs with
+        other held spheres leave the neighbour list.  Returns how many were frozen."""
+        b = np.flatnonzero(np.asarray(bodies, bool) & (self.bfixed == 0) & (self.bactive != 0))
+        if len(b) == 0:
+            return 0
+        self.bfixed[b] = FROZEN
+        self.bv[b] = 0.0
+        self.bL[b] = 0.0
+        self.bf[b] = 0.0
+        self.bt[b] = 0.0
+        self._set_inverse_mass()
+        self.rebuild()
+        return len(b)
+
+    def wake(self, wake_speed_m_s: float) -> int:
+        """Release every frozen body that a free body faster than wake_speed_m_s can
+        touch (a list partner: within r_i + r_j + skin + pull-off)."""
+        if not np.any(self.bfixed == FROZEN) or len(self.nj) == 0:
+            return 0
+        i = np.repeat(np.arange(self.n_spheres), np.diff(self.nstart))
+        bi, bj = self.sbody[i], self.sbody[self.nj]
+        fast = (self.bfixed == 0) & (self.bactive != 0) & (self.body_speed() > wake_speed_m_s)
+        hit = np.zeros(self.n_bodies, bool)
+        hit[bi[fast[bj]]] = True
+        hit[bj[fast[bi]]] = True
+        hit &= self.bfixed == FROZEN
+        if not hit.any():
+            return 0
+        self.bfixed[hit] = 0
+        self._set_inverse_mass()
+        self.rebuild()
+        return int(hit.sum())
+
+    def _set_inverse_mass(self):
+        held = self.bfixed[self.sbody] != 0
+        smass = 4.0 / 3.0 * np.pi * self.srad**3 * self.srho
+        self.sinvm = np.where(held, 0.0, 1.0 / self.bm[self.sbody])
+        self.sinvI = np.where(held, 0.0, 1.0 / (0.4 * smass * self.srad**2))
 
     # ------------------------------------------------------------------ running
     parallel_min_spheres = 1500  # moving spheres; below this, thread start-up costs more than it saves

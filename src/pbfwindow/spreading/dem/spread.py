@@ -28,7 +28,7 @@ from ...io import atomic_path, inside, load_npz, out_dir as make_out_dir, save_n
 from ...materials import load_material
 from ...particles import ParticleState
 from .case import SpreadCase
-from .engine import Dem, Walls
+from .engine import BASE, Dem, Walls
 from .factory import deposit, fibre_chain, union_volume_chain
 from .params import DemMaterial, load_dem, pair_table, rayleigh_time_step
 from .psd import fit_psd
@@ -298,7 +298,7 @@ def _state(setup: Setup, complete: bool, meta: dict | None = None) -> ParticleSt
     cid = np.empty(e.n_spheres, np.int64)
     cid[e.order] = e.scid
     fix = np.empty(e.n_spheres, bool)
-    fix[e.order] = e.bfixed[e.sbody] != 0
+    fix[e.order] = e.bfixed[e.sbody] == BASE
     c = setup.case
     m = {"time_step_s": setup.dt, "roller_x_m": e.walls.roller_x0_m + e.walls.speed_m_s * e.time_s,
          "roller_z_m": setup.roller_z, "roller_radius_m": c.roller_radius_m,
@@ -380,11 +380,9 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
                       info["roller_z"], info["pile_length"], eng)
         prev_wall = info["wall_s"]
         snaps = [tuple(s) for s in info["snapshots"]]
-        step_sphere_wall = info["step_wall_s"]
     else:
         setup = build_setup(case)
         eng = setup.engine
-        step_sphere_wall = 0.0
     dt = setup.dt
     n_settle = int(round(case.settle_time_s / dt))
     travel = case.travel_m
@@ -411,12 +409,28 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
             x = 0.0 if k < n_settle else travel
             w.speed_m_s, w.omega_rad_s, w.roller_x0_m = 0.0, 0.0, x
 
+    freeze_every = None if case.freeze_lag_m is None else 0.25 * case.freeze_lag_m
+    last_freeze = [-np.inf]
+
+    def freeze_behind_roller(e):
+        """Hold what has come to rest behind the roller; release what a fast body can reach."""
+        w = e.walls
+        x_axis = w.roller_x0_m + w.speed_m_s * e.time_s
+        if x_axis - last_freeze[0] < freeze_every and w.speed_m_s > 0:
+            return
+        last_freeze[0] = x_axis
+        e.wake(case.wake_speed_m_s)
+        xmax = np.maximum.reduceat(e.sx[:, 0], e.bs[:-1]) if e.n_spheres else np.zeros(0)
+        e.freeze((xmax < x_axis - case.freeze_lag_m) & (e.body_speed() < case.freeze_speed_m_s))
+
     bar = None
     if progress:
         bar = tqdm(total=stop_at, initial=eng.steps, unit="step", dynamic_ncols=True,
                    desc="spread", mininterval=1.0)
 
     def cb(e):
+        if freeze_every is not None and e.steps > n_settle:
+            freeze_behind_roller(e)
         if bar is not None:
             bar.n = e.steps
             bar.set_postfix_str(f"t_sim={e.time_s * 1e3:.3f} ms", refresh=False)
@@ -441,10 +455,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
                 set_walls(k)
                 nxt = min(ev, n_settle if k < n_settle else
                           (n_settle + n_spread if k < n_settle + n_spread else n_total))
-                t0 = time.perf_counter()
                 eng.run(nxt - k, callback=cb)
-                if n_settle <= k < n_settle + n_spread:
-                    step_sphere_wall += time.perf_counter() - t0
             k = eng.steps
             if k == n_settle + n_spread // 2:
                 _state(setup, complete=False, meta={"stage": "mid_spread"}).save(
@@ -455,8 +466,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
                 info = {"case_hash": chash, "rayleigh_s": setup.rayleigh_s,
                         "base_top": setup.base_top, "roller_z": setup.roller_z,
                         "pile_length": setup.pile_length, "snapshots": snaps,
-                        "wall_s": prev_wall + time.perf_counter() - t_wall0,
-                        "step_wall_s": step_sphere_wall}
+                        "wall_s": prev_wall + time.perf_counter() - t_wall0}
                 _state(setup, complete=False, meta={"stage": "checkpoint"}).save(ck_state)
                 arr = eng.state_arrays()
                 arr["run_info"] = np.array(json.dumps(info))
@@ -471,9 +481,9 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
                       "(counted in summary.json particles_lost)")
     layer = _state(setup, complete=complete, meta={"stage": "layer" if complete else "stopped_early"})
     layer.save(inside(out, "layer.npz"))
-    moving = (eng.bfixed == 0)
+    moving = (eng.bfixed != BASE)
     spread_steps = max(0, min(eng.steps, n_settle + n_spread) - n_settle)
-    nmov_sph = int(np.count_nonzero(eng.bfixed[eng.sbody] == 0))
+    nmov_sph = int(np.count_nonzero(eng.bfixed[eng.sbody] != BASE))
     try:
         threads = numba.get_num_threads()
     except Exception:  # pragma: no cover
@@ -489,8 +499,9 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
         "rayleigh_time_step_s": setup.rayleigh_s,
         "simulated_time_s": eng.time_s,
         "wall_s": wall,
-        "sphere_steps_per_s": (nmov_sph * spread_steps / step_sphere_wall) if step_sphere_wall > 0
-        else (eng.sphere_steps / wall if wall > 0 else 0.0),
+        "sphere_steps_per_s": eng.sphere_steps / wall if wall > 0 else 0.0,
+        "moving_sphere_steps": int(eng.sphere_steps),
+        "frozen_at_end": int(np.count_nonzero(eng.bfixed[eng.sbody] == 2)),
         "particles_lost": int(eng.lost),
         "neighbour_rebuilds": int(eng.rebuilds),
         "complete": bool(complete),
