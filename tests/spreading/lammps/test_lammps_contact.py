@@ -52,14 +52,14 @@ def test_tsuji_input_reproduces_edem_prefactor():
 def test_jkr_closed_forms():
     w, E = 0.005, 1.6e8
     a = np.linspace(1e-8, 3e-6, 200001)
-    F = C.jkr_force(a, w, R, E)
-    assert -F.min() == pytest.approx(C.jkr_pulloff_force(w, R), rel=1e-6)
+    F = C.jkr_force(a, R, E, w)
+    assert -F.min() == pytest.approx(C.jkr_pulloff_force(R, w), rel=1e-6)
     assert -F.min() == pytest.approx(1.5 * math.pi * w * R, rel=1e-6)
-    d = C.jkr_overlap(a, w, R, E)
-    assert d.min() == pytest.approx(C.jkr_separation_overlap(w, R, E), rel=1e-6)
+    d = C.jkr_overlap(a, R, E, w)
+    assert d.min() == pytest.approx(C.jkr_pulloff_overlap(R, E, w), rel=1e-6)
     # force-controlled pull-off point lies between touch and the separation point
-    assert C.jkr_separation_overlap(w, R, E) < C.jkr_forcecontrol_overlap(w, R, E) < 0
-    assert C.jkr_overlap(C.jkr_contact_radius(2e-8, w, R, E), w, R, E) == pytest.approx(2e-8, rel=1e-9)
+    assert C.jkr_pulloff_overlap(R, E, w) < C.jkr_forcecontrol_overlap(R, E, w) < 0
+    assert C.jkr_overlap(C.jkr_contact_radius(2e-8, R, E, w), R, E, w) == pytest.approx(2e-8, rel=1e-9)
 
 
 def test_calibrated_viscoelastic_matches_target_restitution():

@@ -93,7 +93,7 @@ def test_jkr_pulloff_force(lmp, tmp_path):
     f = np.loadtxt(tmp_path / "force.txt", comments="#")
     # force on sphere 1 points to +x (towards sphere 2) in tension
     tension = f.max()
-    expected = jkr_pulloff_force(law.work_of_adhesion, R)
+    expected = jkr_pulloff_force(R, law.work_of_adhesion)
     assert abs(tension - expected) / expected < 0.02, (tension, expected)
     assert f[-1] == 0.0                           # contact broken at the end
 

@@ -8,12 +8,14 @@ state.  Everything stays in numpy arrays; nothing loops per particle in Python.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 from ...errors import InputError
+from ...periodic import minimum_image, wrap
 from . import kernels as K
 from .contact import HIST
 
@@ -72,14 +74,6 @@ def _quat_from_x_axis(axis):
     v = np.cross(ex, axis)
     q = np.array([1.0 + c, v[0], v[1], v[2]])
     return q / np.linalg.norm(q)
-
-
-def _qrot_np(q, v):
-    w, x, y, z = q
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    return v @ R.T
 
 
 class Dem:
@@ -146,16 +140,16 @@ class Dem:
         for b in np.flatnonzero(~single):   # clumps: a few per hundred spheres
             sl = slice(bs[b], bs[b + 1])
             p = self.sx[sl].copy()
-            p[:, 1] = p[0, 1] + (p[:, 1] - p[0, 1]) - width_m * np.round((p[:, 1] - p[0, 1]) / width_m)
+            p[:, 1] = p[0, 1] + minimum_image(p[:, 1] - p[0, 1], width_m)
             com, Ip, axis, _ = _chain_properties(p, self.srad[sl], self.bm[b])
             q = _quat_from_x_axis(axis)
             self.bx[b] = com
             self.bq[b] = q
             self.bIp[b] = Ip
-            self.soff[sl] = _qrot_np(q * np.array([1, -1, -1, -1]), p - com)
+            self.soff[sl] = rotate(q * np.array([1, -1, -1, -1]), p - com)
             self.bv[b] = np.average(vs[sl], axis=0, weights=smass[sl])
             self.bfixed[b] = int(fs[sl].any())
-        self.bx[:, 1] -= width_m * np.floor(self.bx[:, 1] / width_m)
+        self.bx[:, 1] = wrap(self.bx[:, 1], width_m)
         self.bf = np.zeros((nb, 3))
         self.bt = np.zeros((nb, 3))
         self.sv = np.zeros((n, 3))
@@ -201,7 +195,7 @@ class Dem:
         return len(self.bm)
 
     def _place_spheres(self):
-        arm = _qrot_np_many(self.bq[self.sbody], self.soff)
+        arm = rotate(self.bq[self.sbody], self.soff)
         self.sarm[:] = arm
         self.sx[:] = self.bx[self.sbody] + arm
 
@@ -221,7 +215,7 @@ class Dem:
         i = np.repeat(np.arange(self.n_spheres), np.diff(self.nstart))
         j = self.nj
         d = self.sx[i] - self.sx[j]
-        d[:, 1] -= self.width * np.round(d[:, 1] / self.width)
+        d[:, 1] = minimum_image(d[:, 1], self.width)
         ov = self.srad[i] + self.srad[j] - np.linalg.norm(d, axis=1)
         return ov / np.minimum(self.srad[i], self.srad[j])
 
@@ -271,8 +265,8 @@ class Dem:
                     # L = R I R^T omega
                     q = self.bq[b]
                     qc = q * np.array([1, -1, -1, -1])
-                    wb = _qrot_np(qc, om[b])
-                    self.bL[b] = _qrot_np(q, wb * self.bIp[b])
+                    wb = rotate(qc, om[b])
+                    self.bL[b] = rotate(q, wb * self.bIp[b])
                 else:
                     self.bL[b] = om[b] * self.bIp[b, 0]
 
@@ -344,13 +338,17 @@ class Dem:
             done, ov, lost, stale = K.advance(
                 left, self.dt, self.time_s, self.gravity, self.width, self.skin,
                 self.rolling_model,
-                self.bx, self.bv, self.bL, self.bq, self.bm, self.bIp, self.bf, self.bt,
-                self.bfixed, self.bactive, self.bs, self.bisclump,
-                self.sx, self.sv, self.sw, self.svh, self.swh, self.srad, self.sspec, self.sbody, self.soff,
-                self.sarm, self.sinvm, self.sinvI, self.sf, self.st, self.sx0,
-                self.nstart, self.nj, self.hist, self.tstart, self.tslot, self.pf, self.pti,
-                self.ptj, self.whist, self.par, w.substrate, w.roller, w.roller_x0_m,
-                w.roller_z_m, w.roller_radius_m, w.speed_m_s, w.omega_rad_s, self.domain)
+                K.Bodies(self.bx, self.bv, self.bL, self.bq, self.bm, self.bIp, self.bf, self.bt,
+                         self.bfixed, self.bactive, self.bs, self.bisclump),
+                K.Spheres(self.sx, self.sv, self.sw, self.svh, self.swh, self.srad, self.sspec,
+                          self.sbody, self.soff, self.sarm, self.sinvm, self.sinvI, self.sf,
+                          self.st, self.sx0),
+                K.Pairs(self.nstart, self.nj, self.hist, self.tstart, self.tslot, self.pf,
+                        self.pti, self.ptj),
+                K.WallState(self.whist, bool(w.substrate), bool(w.roller), float(w.roller_x0_m),
+                            float(w.roller_z_m), float(w.roller_radius_m), float(w.speed_m_s),
+                            float(w.omega_rad_s)),
+                self.par, self.domain)
             left -= done
             self.steps += done
             self.time_s += done * self.dt
@@ -387,15 +385,17 @@ class Dem:
              "sarm", "sinvm", "sinvI", "sf", "st", "whist", "par", "nstart", "nj", "hist",
              "tstart", "tslot", "sx0", "domain", "gravity")
 
+    #: the engine's scalars, stored as named 0-d arrays (name -> type)
+    _SCALARS = {"width": float, "dt": float, "time_s": float, "steps": int, "skin": float,
+                "extra": float, "rolling_model": int, "max_speed": float,
+                "max_overlap_ratio": float, "lost": int, "sphere_steps": int, "rebuilds": int}
+
     def state_arrays(self) -> dict:
+        """Everything needed to continue the run bit for bit, as named numpy arrays."""
         d = {k: getattr(self, k) for k in self._SAVE}
-        d.update(scalars=np.array([self.width, self.dt, self.time_s, self.steps, self.skin,
-                                   self.extra, self.rolling_model, self.max_speed,
-                                   self.max_overlap_ratio, self.lost, self.sphere_steps,
-                                   self.rebuilds]))
-        w = self.walls
-        d["walls"] = np.array([w.substrate, w.roller, w.roller_x0_m, w.roller_z_m,
-                               w.roller_radius_m, w.speed_m_s, w.omega_rad_s], float)
+        d.update({k: np.array(getattr(self, k)) for k in self._SCALARS})
+        d.update({f"wall_{f.name}": np.array(getattr(self.walls, f.name))
+                  for f in dataclasses.fields(Walls)})
         return d
 
     @classmethod
@@ -403,15 +403,10 @@ class Dem:
         self = cls.__new__(cls)
         for k in cls._SAVE:
             setattr(self, k, np.array(d[k]))
-        s = d["scalars"]
-        (self.width, self.dt, self.time_s) = float(s[0]), float(s[1]), float(s[2])
-        self.steps = int(s[3])
-        self.skin, self.extra = float(s[4]), float(s[5])
-        self.rolling_model = int(s[6])
-        self.max_speed, self.max_overlap_ratio = float(s[7]), float(s[8])
-        self.lost, self.sphere_steps, self.rebuilds = int(s[9]), int(s[10]), int(s[11])
-        w = d["walls"]
-        self.walls = Walls(bool(w[0]), bool(w[1]), *[float(v) for v in w[2:]])
+        for k, typ in cls._SCALARS.items():
+            setattr(self, k, typ(d[k]))
+        self.walls = Walls(**{f.name: type(f.default)(d[f"wall_{f.name}"])
+                              for f in dataclasses.fields(Walls)})
         m = len(self.nj)
         self.pf = np.zeros((m, 3))
         self.pti = np.zeros((m, 3))
@@ -439,9 +434,10 @@ def _spatial_order(pos, rad, bid):
     return np.lexsort((np.arange(n), rank[inv]))
 
 
-def _qrot_np_many(q, v):
-    """Rotate each row of v by the matching quaternion row of q."""
-    w = q[:, :1]
-    u = q[:, 1:]
+def rotate(q, v):
+    """Rotate v (..., 3) by unit quaternion(s) q (..., 4), scalar first (broadcasting)."""
+    q = np.asarray(q, float)
+    w = q[..., :1]
+    u = q[..., 1:]
     t = 2.0 * np.cross(u, v)
     return v + w * t + np.cross(u, t)

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from ...errors import InputError
+from ...periodic import minimum_image
 
 
 def fibre_chain(length_m: float, diameter_m: float) -> np.ndarray:
@@ -143,7 +144,7 @@ def _deposit(ex, er, boff, brad, bstart, cand, width, zfloor, roller, out_pos, s
                         while p >= 0:
                             dx = sx - px[p, 0]
                             dy = sy - px[p, 1]
-                            dy -= width * math.floor(dy / width + 0.5)
+                            dy = minimum_image(dy, width)
                             rr = r + pr[p]
                             h2 = rr * rr - dx * dx - dy * dy
                             if h2 > 0.0:

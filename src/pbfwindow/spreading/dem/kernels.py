@@ -23,14 +23,24 @@ with minimum image; results do not depend on the number of threads.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
 
+from ...periodic import minimum_image, wrap
 from .contact import FM, HIST, contact, jkr_pulloff_overlap
 
 # wall-slot indices
 W_SUB, W_ROLL = 0, 1
+
+#: the arrays `advance` works on, grouped (numba unpacks them once at the top: writes
+#: through a namedtuple field inside a parallel loop would be lost)
+Bodies = namedtuple("Bodies", "x v L q m Ip f t fixed active start isclump")
+Spheres = namedtuple("Spheres", "x v w vh wh rad spec body off arm invm invI f t x0")
+Pairs = namedtuple("Pairs", "start j hist tstart tslot f ti tj")
+WallState = namedtuple("WallState", "hist substrate roller roller_x0 roller_z roller_R roller_u "
+                                    "roller_omega")
 
 
 @njit(cache=True, fastmath=FM)
@@ -113,7 +123,7 @@ def _scan_cells(i, fill, nj, k0, cid, nx, ny, nz, dyr, ccount, cpart, sx, srad, 
                         continue
                     dx = sx[i, 0] - sx[j, 0]
                     dy = sx[i, 1] - sx[j, 1]
-                    dy -= width * math.floor(dy / width + 0.5)
+                    dy = minimum_image(dy, width)
                     dz = sx[i, 2] - sx[j, 2]
                     rc = srad[i] + srad[j] + extra
                     if dx * dx + dy * dy + dz * dz < rc * rc:
@@ -158,7 +168,7 @@ def neighbour_list(sx, srad, sbody, bfixed, bactive, width, extra, old_start, ol
             continue
         ix = min(nx - 1, int((sx[i, 0] - xlo) / cell))
         iz = min(nz - 1, int((sx[i, 2] - zlo) / cell))
-        yy = sx[i, 1] - width * math.floor(sx[i, 1] / width)
+        yy = wrap(sx[i, 1], width)
         iy = min(ny - 1, int(yy / cy))
         cid[i] = (ix * ny + iy) * nz + iz
     ccount = np.zeros(ncell + 1, dtype=np.int64)
@@ -215,9 +225,22 @@ def neighbour_list(sx, srad, sbody, bfixed, bactive, width, extra, old_start, ol
     return count, nj, hist, tstart, tslot
 
 
-@njit(inline="always")
-def _add_wall_contact(res, sf, st, i, delta, ri, ovr):
-    """Add a wall contact's force and torque to sphere i; return the updated overlap ratio."""
+@njit(inline="always", fastmath=FM)
+def _wall_contact(i, nx, nz, delta, ri, Rw, Reff, uwx, uwz, wwy, sv, sw, svh, swh, sinvm, sinvI,
+                  pw, rolling_model, dt, wh, sf, st, ovr):
+    """One wall contact of sphere i (substrate: n = +z, R_w = 0, at rest; roller: n in the
+    x-z plane, surface velocity (uwx, 0, uwz), spin (0, wwy, 0)); adds force and torque to
+    sphere i and returns the updated overlap ratio."""
+    li = ri - 0.5 * delta        # contact point at -li n from the centre
+    vcx = sv[i, 0] + sw[i, 1] * (-li * nz) - uwx
+    vcy = sv[i, 1] + sw[i, 2] * (-li * nx) - sw[i, 0] * (-li * nz)
+    vcz = sv[i, 2] - sw[i, 1] * (-li * nx) - uwz
+    hcx = svh[i, 0] + swh[i, 1] * (-li * nz) - uwx
+    hcy = svh[i, 1] + swh[i, 2] * (-li * nx) - swh[i, 0] * (-li * nz)
+    hcz = svh[i, 2] - swh[i, 1] * (-li * nx) - uwz
+    res = contact(nx, 0.0, nz, delta, li, Rw, Reff, 1.0 / sinvm[i], sinvI[i], 0.0,
+                  vcx, vcy, vcz, hcx, hcy, hcz, sw[i, 0], sw[i, 1] - wwy, sw[i, 2], pw,
+                  rolling_model, dt, wh)
     if res[9]:
         sf[i, 0] += res[0]
         sf[i, 1] += res[1]
@@ -231,21 +254,17 @@ def _add_wall_contact(res, sf, st, i, delta, ri, ovr):
 
 
 @njit(cache=True, parallel=True, fastmath=FM)
-def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
-            # bodies
-            bx, bv, bL, bq, bm, bIp, bf, bt, bfixed, bactive, bs, bisclump,
-            # spheres
-            sx, sv, sw, svh, swh, srad, sspec, sbody, soff, sarm, sinvm, sinvI, sf, st, sx0,
-            # neighbour list
-            nstart, nj, hist, tstart, tslot, pf, pti, ptj,
-            # walls
-            whist, par, substrate_on, roller_on, roller_x0, roller_z, roller_R, roller_u,
-            roller_omega, domain):
+def advance(nsteps, dt, t0, gravity, width, skin, rolling_model, bodies, spheres, pairs, walls,
+            par, domain):
     """Advance up to nsteps; stop early when a sphere could move past skin/2 next step.
 
     Returns (steps_done, max_overlap_ratio, n_lost_new, list_stale): list_stale says the
     displacement trigger fired, so the list must be rebuilt before the next step.
     """
+    bx, bv, bL, bq, bm, bIp, bf, bt, bfixed, bactive, bs, bisclump = bodies
+    sx, sv, sw, svh, swh, srad, sspec, sbody, soff, sarm, sinvm, sinvI, sf, st, sx0 = spheres
+    nstart, nj, hist, tstart, tslot, pf, pti, ptj = pairs
+    whist, substrate_on, roller_on, roller_x0, roller_z, roller_R, roller_u, roller_omega = walls
     nb = bx.shape[0]
     n = sx.shape[0]
     S = par.shape[0] - 1
@@ -275,7 +294,7 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
             bx[b, 1] += dt * bv[b, 1]
             bx[b, 2] += dt * bv[b, 2]
             if bx[b, 1] >= width or bx[b, 1] < 0.0:
-                bx[b, 1] -= width * math.floor(bx[b, 1] / width)
+                bx[b, 1] = wrap(bx[b, 1], width)
             if (bx[b, 0] < domain[0] or bx[b, 0] > domain[1] or bx[b, 2] < domain[2]
                     or bx[b, 2] > domain[3]):
                 bactive[b] = 0
@@ -320,7 +339,7 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                 swh[s, 0], swh[s, 1], swh[s, 2] = hwx, hwy, hwz
                 ddx = sx[s, 0] - sx0[s, 0]
                 ddy = sx[s, 1] - sx0[s, 1]
-                ddy -= width * math.floor(ddy / width + 0.5)
+                ddy = minimum_image(ddy, width)
                 ddz = sx[s, 2] - sx0[s, 2]
                 # displacement since the list build, plus what the next step may add
                 # (2 |v| dt): the list is rebuilt *before* any sphere exceeds skin/2
@@ -359,7 +378,7 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                 rj = srad[j]
                 dx = xi0 - sx[j, 0]
                 dy = xi1 - sx[j, 1]
-                dy -= width * math.floor(dy / width + 0.5)
+                dy = minimum_image(dy, width)
                 dz = xi2 - sx[j, 2]
                 d2 = dx * dx + dy * dy + dz * dz
                 rs = ri + rj
@@ -410,17 +429,9 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
             if substrate_on:
                 delta = ri - xi2
                 if delta > 0.0 or whist[i, W_SUB, 6] != 0.0:
-                    li = ri - 0.5 * delta
-                    # contact point at -li n from the centre, n = +z
-                    vcx = sv[i, 0] + sw[i, 1] * (-li)
-                    vcy = sv[i, 1] - sw[i, 0] * (-li)
-                    vcz = sv[i, 2]
-                    hcx = svh[i, 0] + swh[i, 1] * (-li)
-                    hcy = svh[i, 1] - swh[i, 0] * (-li)
-                    res = contact(0.0, 0.0, 1.0, delta, li, 0.0, ri, 1.0 / sinvm[i], sinvI[i], 0.0,
-                                  vcx, vcy, vcz, hcx, hcy, svh[i, 2], sw[i, 0], sw[i, 1], sw[i, 2], pw,
-                                  rolling_model, dt, whist[i, W_SUB])
-                    ovr = _add_wall_contact(res, sf, st, i, delta, ri, ovr)
+                    ovr = _wall_contact(i, 0.0, 1.0, delta, ri, 0.0, ri, 0.0, 0.0,
+                                        0.0, sv, sw, svh, swh, sinvm, sinvI, pw, rolling_model,
+                                        dt, whist[i, W_SUB], sf, st, ovr)
             if roller_on:
                 ex = xi0 - rx0
                 ez = xi2 - roller_z
@@ -429,21 +440,13 @@ def advance(nsteps, dt, t0, gravity, width, skin, rolling_model,
                 if delta > 0.0 or whist[i, W_ROLL, 6] != 0.0:
                     nx = ex / d
                     nz = ez / d
-                    li = ri - 0.5 * delta
                     # roller surface velocity at the contact: u ex + Omega x (R n), Omega = (0,-w,0)
-                    uwx = roller_u - roller_omega * roller_R * nz
-                    uwz = roller_omega * roller_R * nx
-                    vcx = sv[i, 0] + sw[i, 1] * (-li * nz) - uwx
-                    vcy = sv[i, 1] + sw[i, 2] * (-li * nx) - sw[i, 0] * (-li * nz)
-                    vcz = sv[i, 2] - sw[i, 1] * (-li * nx) - uwz
-                    hcx = svh[i, 0] + swh[i, 1] * (-li * nz) - uwx
-                    hcy = svh[i, 1] + swh[i, 2] * (-li * nx) - swh[i, 0] * (-li * nz)
-                    hcz = svh[i, 2] - swh[i, 1] * (-li * nx) - uwz
-                    Reff = ri * roller_R / (ri + roller_R)
-                    res = contact(nx, 0.0, nz, delta, li, roller_R, Reff, 1.0 / sinvm[i],
-                                  sinvI[i], 0.0, vcx, vcy, vcz, hcx, hcy, hcz, sw[i, 0], sw[i, 1] + roller_omega,
-                                  sw[i, 2], pw, rolling_model, dt, whist[i, W_ROLL])
-                    ovr = _add_wall_contact(res, sf, st, i, delta, ri, ovr)
+                    ovr = _wall_contact(i, nx, nz, delta, ri, roller_R,
+                                        ri * roller_R / (ri + roller_R),
+                                        roller_u - roller_omega * roller_R * nz,
+                                        roller_omega * roller_R * nx, -roller_omega,
+                                        sv, sw, svh, swh, sinvm, sinvI, pw, rolling_model, dt,
+                                        whist[i, W_ROLL], sf, st, ovr)
         maxov = max(maxov, ovr)
         # ---- 3. bodies: gather forces, gravity, second half-kick ----
         for b in prange(nb):

@@ -37,6 +37,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from ...errors import InputError
+from ..dem.contact import jkr_contact_radius, jkr_force, jkr_overlap, jkr_pulloff_force, jkr_pulloff_overlap  # noqa: F401
 
 SQRT56 = math.sqrt(5.0 / 6.0)
 TSUJI_ALPHA_MAX = 1.2728      # alpha(e -> 0) of Tsuji's polynomial
@@ -89,40 +90,13 @@ def tsuji_input_for_edem(e: float, has_sqrt2: bool) -> float | None:
 # ---------------------------------------------------------------------------------------
 # JKR (w = work of adhesion, pull-off 1.5 pi w R*)
 
-def jkr_pulloff_force(w: float, R: float) -> float:
-    """Force-controlled JKR pull-off force 1.5 pi w R* (positive number)."""
-    return 1.5 * math.pi * w * R
+# jkr_overlap, jkr_force, jkr_pulloff_overlap (displacement-controlled separation),
+# jkr_pulloff_force, jkr_contact_radius: the built-in law's, imported above.
 
-
-def jkr_overlap(a, w: float, R: float, E: float):
-    """JKR overlap for contact radius a: delta = a^2/R - sqrt(2 pi w a / E*)."""
-    return a * a / R - np.sqrt(2.0 * math.pi * w * a / E)
-
-
-def jkr_force(a, w: float, R: float, E: float):
-    """JKR normal force (repulsive > 0): 4 E* a^3 / (3R) - sqrt(8 pi w E* a^3)."""
-    return 4.0 * E * a**3 / (3.0 * R) - np.sqrt(8.0 * math.pi * w * E * a**3)
-
-
-def jkr_separation_overlap(w: float, R: float, E: float) -> float:
-    """Displacement-controlled separation delta_c = -(3/4)(pi^2 w^2 R / E*^2)^(1/3) (< 0)."""
-    return -0.75 * (math.pi**2 * w * w * R / (E * E)) ** (1.0 / 3.0)
-
-
-def jkr_forcecontrol_overlap(w: float, R: float, E: float) -> float:
+def jkr_forcecontrol_overlap(R: float, E: float, w: float) -> float:
     """Overlap at the force-controlled pull-off point (a = a0 / 4^(1/3)); LAMMPS breaks here."""
     a = (9.0 * math.pi * w * R * R / (8.0 * E)) ** (1.0 / 3.0)
-    return float(jkr_overlap(a, w, R, E))
-
-
-def jkr_contact_radius(delta: float, w: float, R: float, E: float) -> float:
-    """Stable-branch JKR contact radius for overlap delta (>= the separation overlap)."""
-    ac = (math.pi * w * R * R / (8.0 * E)) ** (1.0 / 3.0)       # radius at delta_c
-    f = lambda a: float(jkr_overlap(a, w, R, E)) - delta
-    hi = max(2.0 * ac, math.sqrt(max(delta, 0.0) * R) * 2.0 + 4.0 * ac)
-    if f(ac) >= 0.0:
-        return ac
-    return brentq(f, ac, hi, xtol=1e-22, rtol=1e-14)
+    return float(jkr_overlap(a, R, E, w))
 
 
 # ---------------------------------------------------------------------------------------
@@ -133,7 +107,7 @@ def _jkr_table(w: float, R: float, E: float, d_max: float):
     ac = (math.pi * w * R * R / (8.0 * E)) ** (1.0 / 3.0)
     a_hi = 1.5 * math.sqrt(max(d_max, 0.0) * R) + 3.0 * ac
     a = ac + (a_hi - ac) * np.linspace(0.0, 1.0, 20001) ** 2      # dense near a_c
-    return jkr_overlap(a, w, R, E), a
+    return jkr_overlap(a, R, E, w), a
 
 
 def headon_restitution(*, R: float, m: float, E: float, v: float, damping: str, coeff: float,
@@ -157,8 +131,8 @@ def headon_restitution(*, R: float, m: float, E: float, v: float, damping: str, 
     d0 = (15.0 * m * v * v / (16.0 * E * math.sqrt(R))) ** 0.4     # Hertz maximum overlap
     t0 = d0 / v
     if w > 0:
-        d_break = jkr_separation_overlap(w, R, E) if break_at == "separation" \
-            else jkr_forcecontrol_overlap(w, R, E)
+        d_break = jkr_pulloff_overlap(R, E, w) if break_at == "separation" \
+            else jkr_forcecontrol_overlap(R, E, w)
         tab_d, tab_a = _jkr_table(w, R, E, 4.0 * d0)
     else:
         d_break = 0.0

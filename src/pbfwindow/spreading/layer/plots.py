@@ -14,6 +14,7 @@ from matplotlib.patches import Circle, Rectangle
 
 from ...errors import InputError
 from ...particles import ParticleState
+from ...periodic import minimum_image
 from ...plotting import Figure, save_png
 from .quality import LayerQuality, layer_slab
 
@@ -80,7 +81,7 @@ def plot_cross_section(state: ParticleState, path, *, y_m=None, x_range_m=None) 
         y_m = 0.5 * (by0 + by1) if period else float(np.median(pos[:, 1]))
     dy = pos[:, 1] - y_m
     if period:
-        dy = dy - period * np.round(dy / period)
+        dy = minimum_image(dy, period)
     cut = np.abs(dy) < r
     if x_range_m is None:
         x_range_m = (x0, x1) if x1 > x0 else (float(pos[:, 0].min()), float(pos[:, 0].max()))

@@ -53,6 +53,7 @@ from scipy import ndimage
 from ...errors import InputError
 from ...materials import Material, load_material
 from ...particles import ParticleState
+from ...periodic import wrap
 from .geometry import height_map, region_masses
 
 DEFINITIONS = {
@@ -361,7 +362,7 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
     pos = state.position_m.copy()
     if period > 0:
         by0 = float(state.box_m[2])
-        pos[:, 1] = by0 + np.mod(pos[:, 1] - by0, period)
+        pos[:, 1] = by0 + wrap(pos[:, 1] - by0, period)
     xe = np.linspace(x0, x1, nx + 1)
     ye = np.linspace(y0, y1, ny + 1)
     solid = species_solid_density(state, mat)
