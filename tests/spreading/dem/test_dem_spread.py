@@ -154,3 +154,27 @@ def test_dose_factor_sizes_the_pile_to_the_layer():
     assert abs(ratios.mean() - 1.0) < 0.03 and _np.all(_np.abs(ratios - 1.0) < 0.2)
     with pytest.raises(InputError):
         SpreadCase.build(dose_factor=1.5, powder_mass_kg=1e-8)
+
+
+def test_layers_spread_onto_layers(tmp_path):
+    """Two passes: the second spreads onto the first with the platform dropped by t; the
+    first layer's powder is counted in the second slab, the base stays the base, and a
+    resumed run does not redo a finished pass."""
+    t = 0.13e-3
+    case = SpreadCase.build(bed_length_m=0.6e-3, particles=300, layers=2, layer_thickness_m=t,
+                            **dict(SMALL, snapshots=0))
+    res = spread(case, tmp_path, progress=False)
+    one = ParticleState.load(tmp_path / "layers/layer_01/layer.npz")
+    two = res.layer
+    assert one.complete and two.complete
+    assert two.base_top_m == pytest.approx(one.base_top_m + t)
+    assert two.meta["layer_index"] == 2 and res.summary["layers"] == 2
+    assert [p["layer_index"] for p in res.summary["passes"]] == [1, 2]
+    assert two.fixed.sum() == one.fixed.sum()            # only the generated base is base
+    assert two.n > one.n                                 # a second dose was added
+    top = two.position_m[~two.fixed, 2]
+    assert np.percentile(top, 99) > one.base_top_m + 1.5 * t   # powder above the first slab
+    mtime = (tmp_path / "layers/layer_01/layer.npz").stat().st_mtime_ns
+    again = spread(case, tmp_path, resume=True, progress=False)
+    assert (tmp_path / "layers/layer_01/layer.npz").stat().st_mtime_ns == mtime
+    np.testing.assert_array_equal(again.layer.position_m, two.position_m)

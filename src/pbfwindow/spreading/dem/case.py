@@ -51,6 +51,10 @@ class SpreadCase(BaseModel):
     # sphere centres move slower than freeze_speed_m_s are held like the base; a free body
     # faster than wake_speed_m_s within contact range releases them (None: never freeze)
     freeze_lag_m: Optional[float] = Field(0.3e-3, gt=0)
+    # layers spread onto layers: after each pass the platform drops by the layer thickness
+    # and the next pass spreads a fresh dose onto the previous layers (held, woken like
+    # frozen bodies); the measured layer is the last one
+    layers: int = Field(1, ge=1, le=50)
     freeze_speed_m_s: float = Field(1e-3, gt=0)
     wake_speed_m_s: float = Field(1e-2, gt=0)
 

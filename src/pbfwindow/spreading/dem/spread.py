@@ -24,16 +24,18 @@ import numpy as np
 from tqdm import tqdm
 
 from ...errors import InputError
-from ...io import atomic_path, inside, load_npz, out_dir as make_out_dir, save_npz, write_json, write_text
+from ...io import (atomic_path, inside, load_npz, out_dir as make_out_dir, read_json, save_npz,
+                   write_json, write_text)
 from ...materials import load_material
 from ...particles import ParticleState
 from .case import SpreadCase
-from .engine import BASE, Dem, Walls
+from .engine import BASE, FROZEN, Dem, Walls
 from .factory import deposit, fibre_chain, union_volume_chain
 from .params import DemMaterial, load_dem, pair_table, rayleigh_time_step
 from .psd import fit_psd
 
 SOLID_FRACTION_GUESS = 0.33     # packing of the deposited pile, to size its box
+PRIOR_CLUMP_ID0 = 10**9         # clump ids of the previous layers start here
 
 
 @dataclass
@@ -167,11 +169,20 @@ def _coarse_grain_scale(dem: DemMaterial, cg: float) -> np.ndarray:
     return sc
 
 
-def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
-    """Factory: base (fixed particles or wall) and deposited pile, engine ready to settle."""
+def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState | None = None,
+                layer_index: int = 1) -> Setup:
+    """Factory: base (fixed particles or wall) and deposited pile, engine ready to settle.
+
+    With `prior` (the bed after pass layer_index - 1), the previous layers replace the
+    generated base: held as frozen bodies (a fast neighbour wakes them), powder pushed
+    past the roller's travel is gone to the overflow, the platform has dropped by
+    (layer_index - 1) t, and the fresh dose is deposited on top.
+    """
     dem = load_dem(case.material, case.shear_modulus_Pa)
     par = pair_table(dem, _coarse_grain_scale(dem, case.fibre_coarse_grain))
-    rng = np.random.default_rng(case.seed)
+    # pass 1 draws from the case's seed (a one-layer run is the first pass); later passes
+    # draw fresh powder from (seed, pass)
+    rng = np.random.default_rng(case.seed if layer_index == 1 else [case.seed, layer_index])
     W, L, R = case.bed_width_m, case.bed_length_m, case.roller_radius_m
     bodies = make_powder(case, dem, rng)
     psds = _species_psds(case, dem)
@@ -206,7 +217,22 @@ def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
     pile_h = max(0.4e-3, 4 * case.layer_thickness_m)
     pile_len = _pile_length(solid_vol / SOLID_FRACTION_GUESS, W, R, case.layer_thickness_m, pile_h)
     x_base = (-0.5e-3, L + pile_len + 0.5e-3)
-    if case.base == "particles":
+    n_prior_base = 0
+    if prior is not None:
+        keep = (prior.position_m[:, 0] < case.travel_m) | prior.fixed   # past it: overflow
+        fixed_base = prior.fixed[keep]
+        order = np.argsort(~fixed_base, kind="stable")       # the original base first
+        n_prior_base = int(fixed_base.sum())
+        pos_l.append(prior.position_m[keep][order])
+        rad_l.append(prior.radius_m[keep][order])
+        rho_l.append(prior.density_kg_m3[keep][order])
+        spec_l.append(prior.species[keep][order])
+        cid = prior.clump_id[keep][order]                    # clumps stay clumps: renumbered
+        _, inv = np.unique(cid, return_inverse=True)         # apart from the new pile's ids
+        cid_l.append(np.where(cid >= 0, PRIOR_CLUMP_ID0 + inv.reshape(-1), -1).astype(np.int64))
+        fix_l.append(np.ones(int(keep.sum()), bool))
+        base_top = prior.base_top_m + case.layer_thickness_m
+    elif case.base == "particles":
         k0, psd0 = base_psd
         if h <= psd0.d_min_m:
             raise InputError("base_thickness_m", h, f"must exceed the smallest diameter {psd0.d_min_m:.3g} m")
@@ -279,6 +305,11 @@ def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
               skin_m=case.skin_fraction * rmin,
               rolling_model=0 if case.rolling_model == "constant" else 1,
               domain=domain, max_speed_m_s=vmax)
+    if prior is not None:        # previous layers: powder at rest, held until something wakes it
+        n_prior = len(pos_l[0])
+        in_prior = np.zeros(eng.n_spheres, bool)
+        in_prior[np.argsort(eng.order)[n_prior_base:n_prior]] = True
+        eng.bfixed[np.unique(eng.sbody[in_prior])] = FROZEN
     return Setup(case, dem, par, dt, dt_r, base_top, roller_z, pile_len, eng)
 
 
@@ -355,6 +386,41 @@ def _case_hash(case: SpreadCase) -> str:
 
 # ----------------------------------------------------------------------------- the run
 def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = True) -> SpreadResult:
+    """Spread `case.layers` layers, each onto the previous ones; the result is the last.
+
+    One layer: the run below, in out_dir.  Several: pass k runs in
+    out_dir/layers/layer_kk (each checkpoints and resumes on its own; a finished pass is
+    not redone), and out_dir gets the last pass's layer.npz and a summary.json that
+    lists every pass.
+    """
+    if case.layers == 1:
+        return _spread_pass(case, out_dir, resume=resume, progress=progress)
+    out = make_out_dir(out_dir)
+    one = case.model_copy(update={"layers": 1})
+    prior, passes, res = None, [], None
+    for k in range(1, case.layers + 1):
+        sub = inside(out, f"layers/layer_{k:02d}")
+        done = sub / "layer.npz"
+        if done.is_file() and resume:
+            st = ParticleState.load(done)
+            if st.complete and st.meta.get("pass_hash") == _case_hash(case) + f"-{k}":
+                prior = st
+                passes.append({"layer_index": k, "dir": f"layers/layer_{k:02d}"})
+                continue
+        res = _spread_pass(one, sub, resume=resume, progress=progress, prior=prior, layer_index=k,
+                           pass_hash=_case_hash(case) + f"-{k}")
+        prior = res.layer
+        passes.append({"layer_index": k, "dir": f"layers/layer_{k:02d}"})
+    prior.save(inside(out, "layer.npz"))
+    summary = dict(read_json(inside(out, passes[-1]["dir"] + "/summary.json")),
+                   layers=case.layers, passes=passes, case=case.model_dump())
+    write_json(inside(out, "summary.json"), summary)
+    return SpreadResult(out, prior, summary)
+
+
+def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = True,
+                 prior: ParticleState | None = None, layer_index: int = 1,
+                 pass_hash: str | None = None) -> SpreadResult:
     """Run factory -> settle -> spread -> settle and write the results into out_dir.
 
     Writes layer.npz (ParticleState, complete=True unless stopped by max_steps),
@@ -365,7 +431,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
     out = make_out_dir(out_dir)
     ck_state, ck_eng = inside(out, "checkpoint.npz"), inside(out, "checkpoint_engine.npz")
     snapdir = inside(out, "snapshots")
-    chash = _case_hash(case)
+    chash = pass_hash or _case_hash(case)
     t_wall0 = time.perf_counter()
     prev_wall = 0.0
     snaps: list = []
@@ -381,7 +447,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
         prev_wall = info["wall_s"]
         snaps = [tuple(s) for s in info["snapshots"]]
     else:
-        setup = build_setup(case)
+        setup = build_setup(case, prior=prior, layer_index=layer_index)
         eng = setup.engine
     dt = setup.dt
     n_settle = int(round(case.settle_time_s / dt))
@@ -479,7 +545,9 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
     if eng.lost:
         warnings.warn(f"{eng.lost} particle(s) left the domain and were removed from the run "
                       "(counted in summary.json particles_lost)")
-    layer = _state(setup, complete=complete, meta={"stage": "layer" if complete else "stopped_early"})
+    layer = _state(setup, complete=complete, meta={"stage": "layer" if complete else "stopped_early",
+                                                   "layer_index": layer_index,
+                                                   "pass_hash": chash})
     layer.save(inside(out, "layer.npz"))
     moving = (eng.bfixed != BASE)
     spread_steps = max(0, min(eng.steps, n_settle + n_spread) - n_settle)
