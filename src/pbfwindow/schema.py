@@ -26,7 +26,11 @@ from pydantic_core import PydanticCustomError
 
 from .errors import InputError, from_validation
 
-__all__ = ["Cell", "Number", "Record"]
+__all__ = ["Cell", "FINITE_INPUT", "Number", "Record", "arg_int", "arg_number"]
+
+#: The model config of every input record: unknown keys refused, and inf / NaN refused in every
+#: float field (finite is part of every numeric field's range, also where a plain float is typed).
+FINITE_INPUT = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 def _allowed(gt, ge, lt, le) -> str:
@@ -77,6 +81,41 @@ def Number(*, gt=None, ge=None, lt=None, le=None, optional: bool = False):  # no
 def Cell(*, gt=None, ge=None, lt=None, le=None):  # noqa: N802 (a type)
     """A number cell of a table that may be empty: None, "" or NaN are read as None."""
     return Annotated[Optional[float], BeforeValidator(_number_check(gt, ge, lt, le, "cell"))]
+
+
+def arg_number(*, gt=None, ge=None, lt=None, le=None):
+    """An argparse `type` for a number flag with the same rule as `Number` (finite, within bounds):
+    a bad value is argparse's one-line error (exit 2) naming the flag, the value and the range."""
+    import argparse
+    check = _number_check(gt, ge, lt, le, None)
+
+    def parse(text: str) -> float:
+        try:
+            return check(text)
+        except PydanticCustomError as exc:
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid: {exc.message()}") from None
+
+    parse.__name__ = "number"
+    return parse
+
+
+def arg_int(*, ge=None, le=None):
+    """An argparse `type` for an integer flag within [ge, le] (one-line error, exit 2)."""
+    import argparse
+    rule = ("an integer" + (f" in [{ge}, {le}]" if ge is not None and le is not None else
+                            f" >= {ge}" if ge is not None else f" <= {le}" if le is not None else ""))
+
+    def parse(text: str) -> int:
+        try:
+            v = int(str(text).strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid: must be {rule}") from None
+        if (ge is not None and v < ge) or (le is not None and v > le):
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid: must be {rule}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
 
 
 def input_error(exc: ValidationError, model: type[BaseModel], where: str = "") -> InputError:

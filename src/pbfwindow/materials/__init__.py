@@ -17,14 +17,15 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..errors import InputError
+from ..schema import FINITE_INPUT, Number
 
-Positive = Annotated[float, Field(gt=0)]
+Positive = Number(gt=0)
 
 
 class Table(BaseModel):
     """A property tabulated against temperature (linear interpolation, flat ends)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     temperature_C: list[float]
     value: list[float]
 
@@ -54,7 +55,7 @@ def as_table(p: Property) -> tuple[np.ndarray, np.ndarray]:
 
 
 class Solid(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     density_kg_m3: Positive
     elastic_modulus_Pa: Positive
     poisson_ratio: float = Field(gt=-1.0, lt=0.5)
@@ -63,7 +64,7 @@ class Solid(BaseModel):
 
 
 class Thermal(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     conductivity_W_mK: Property
     specific_heat_J_kgK: Property
     glass_transition_C: float
@@ -89,7 +90,7 @@ class Thermal(BaseModel):
 
 
 class Powder(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     tap_density_kg_m3: Positive
     preheat_C: float
     d10_um: Optional[Positive] = None
@@ -100,14 +101,14 @@ class Powder(BaseModel):
 class Optics(BaseModel):
     """Laser absorption of the powder bed (METHOD 3.2): calibrated, not published."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     attenuation_per_m: Positive
     absorptivity: float = Field(gt=0.0, le=2.0)
     calibration_note: str = ""
 
 
 class Material(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     key: str
     name: str
     description: str = ""
@@ -156,9 +157,11 @@ def list_materials() -> list[str]:
     return sorted(p.name[:-5] for p in _data_dir().iterdir() if p.name.endswith(".toml"))
 
 
-def _parse(text: str, source: str) -> Material:
+def _parse(text: str | bytes, source: str) -> Material:
     try:
-        data = tomllib.loads(text)
+        data = tomllib.loads(text.decode("utf-8") if isinstance(text, bytes) else text)
+    except UnicodeDecodeError:
+        raise InputError("material file", source, "is not a UTF-8 text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError("material file", source, f"is not valid TOML ({exc})") from None
     try:
@@ -166,9 +169,16 @@ def _parse(text: str, source: str) -> Material:
     except ValidationError as exc:
         errs = exc.errors()
         # for a property that is a number or a table, the table's complaint is the useful one
-        err = next((e for e in errs if any("Table" in str(p) for p in e["loc"])), errs[0])
-        loc = ".".join(str(p) for p in err["loc"] if "Table" not in str(p) and str(p) != "float")
+        table = next((e for e in errs if any("Table" in str(p) for p in e["loc"])), None)
+        err = table if table is not None and isinstance(errs[0].get("input"), dict) else errs[0]
+        loc = ".".join(str(p) for p in err["loc"] if not _union_tag(p))
         raise InputError(f"material {source}: {loc}", err.get("input"), err["msg"]) from None
+
+
+def _union_tag(part) -> bool:
+    """A location part that names a union member (Table, float, function-before[...]), not a field."""
+    s = str(part)
+    return "Table" in s or s == "float" or "[" in s
 
 
 @lru_cache(maxsize=64)
@@ -183,5 +193,5 @@ def load_material(name_or_path: str | Path) -> Material:
         return _load_builtin(s.lower())
     p = Path(s)
     if p.suffix == ".toml" and p.is_file():
-        return _parse(p.read_text(encoding="utf-8"), str(p))
+        return _parse(p.read_bytes(), str(p))
     raise InputError("material", s, f"must be one of {list_materials()} or a path to a .toml file")

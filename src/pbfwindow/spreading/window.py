@@ -47,7 +47,7 @@ from scipy.special import stdtrit
 from ..errors import InputError, from_validation
 from ..io import existing_file, read_csv
 from ..materials import load_material
-from ..schema import Number, Record
+from ..schema import FINITE_INPUT, Number, Record
 
 KEY_COLUMNS = ("material", "speed_m_s", "layer_thickness_mm", "seed")
 METRIC_COLUMNS = ("density_mean_g_cm3", "density_sd_g_cm3", "packing_fraction",
@@ -58,7 +58,7 @@ _TOL = 1e-9
 class WindowCriteria(BaseModel):
     """Acceptance criteria of a spread layer (defaults from the physics; see module doc)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     density_reference: Literal["plateau", "best_overall", "tap_density"] = Field(
         "plateau", description="what the density is compared with")
     density_tolerance_fraction: float = Field(

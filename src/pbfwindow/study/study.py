@@ -27,12 +27,13 @@ from ..sintering.calibration import apply_calibration
 from ..sintering.laser import DEFAULT_MACHINE
 from ..sintering.track import SinteringSettings, run_sinter
 from ..spreading.study import run_spreading_study
+from ..schema import FINITE_INPUT, Number
 from ..spreading.window import SpreadingWindow
 from .report import write_report
 
 
 class SpreadingSection(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     design: Literal["speed", "thickness", "both", "grid"] = "both"
     seeds: int = Field(3, ge=1, le=100)
     speeds_m_s: Optional[list[float]] = None
@@ -45,7 +46,7 @@ class SpreadingSection(BaseModel):
 
 
 class SinteringSection(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     points: Optional[list[tuple[float, float]]] = None   # (power_W, speed_mm_s)
     mesh: str = "reference"
     porosity: Literal["measured", "tap", "both"] = "measured"
@@ -60,14 +61,14 @@ class SinteringSection(BaseModel):
 
 
 class MachineSection(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     power_max_W: float = Field(DEFAULT_MACHINE.power_max_W, gt=0)
     speed_min_mm_s: float = Field(DEFAULT_MACHINE.speed_min_mm_s, gt=0)
     speed_max_mm_s: float = Field(DEFAULT_MACHINE.speed_max_mm_s, gt=0)
 
 
 class StudyCase(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     material: str = "peek"
     spreading: SpreadingSection = Field(default_factory=SpreadingSection)
     sintering: SinteringSection = Field(default_factory=SinteringSection)

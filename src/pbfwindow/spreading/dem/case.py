@@ -10,43 +10,44 @@ from __future__ import annotations
 
 from typing import Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from ...errors import from_validation
 from ...io import read_toml
+from ...schema import FINITE_INPUT, Number
 
 
 class SpreadCase(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
 
     material: str = "peek"
-    layer_thickness_m: float = Field(0.13e-3, gt=0)
-    speed_m_s: float = Field(0.2, gt=0)
-    omega_rad_s: float = Field(5.0, ge=0)
-    roller_diameter_m: float = Field(5e-3, gt=0)
-    bed_length_m: float = Field(3e-3, gt=0)
-    bed_width_m: float = Field(0.5e-3, gt=0)
+    layer_thickness_m: Number(gt=0, le=5e-3) = 0.13e-3
+    speed_m_s: Number(gt=0, le=10.0) = 0.2
+    omega_rad_s: Number(ge=0, le=1e4) = 5.0
+    roller_diameter_m: Number(gt=0, le=0.2) = 5e-3
+    bed_length_m: Number(gt=0, le=0.2) = 3e-3
+    bed_width_m: Number(gt=0, le=0.05) = 0.5e-3
     particles: int = Field(3000, ge=1, le=5_000_000)   # pile particles of the sphere species
-    powder_mass_kg: Optional[float] = Field(None, gt=0)  # overrides `particles` if set
+    powder_mass_kg: Number(gt=0, le=1.0, optional=True) = None  # overrides `particles` if set
     # powder dose / layer volume at tap density (overrides `particles`): the pile
     # grows with t x travel x width, as a machine's dosing does
-    dose_factor: Optional[float] = Field(None, gt=0, le=20)
-    seed: int = Field(0, ge=0)
+    dose_factor: Number(gt=0, le=20, optional=True) = None
+    seed: int = Field(0, ge=0, le=2**32 - 1)
     base: Literal["particles", "wall"] = "particles"
-    base_thickness_m: float = Field(0.06e-3, gt=0)     # fixed particle base height (z <= this)
-    time_step_s: Optional[float] = Field(None, gt=0)   # None: Rayleigh x safety
-    time_step_safety: float = Field(0.2, gt=0, le=1.0)
+    base_thickness_m: Number(gt=0, le=5e-3) = 0.06e-3    # fixed particle base height (z <= this)
+    time_step_s: Number(gt=0, le=1e-3, optional=True) = None   # None: Rayleigh x safety
+    time_step_safety: Number(gt=0, le=1.0) = 0.2
     max_steps: Optional[int] = Field(None, ge=1)
-    shear_modulus_Pa: Optional[float] = Field(None, gt=0)  # overrides the material's [dem]
-    psd_truncation: tuple[float, float] = (0.01, 0.99)     # volume quantiles of the cut
-    fibre_coarse_grain: float = Field(1.0, ge=1.0, le=10.0)
+    shear_modulus_Pa: Number(gt=0, le=1e12, optional=True) = None  # overrides the material's [dem]
+    psd_truncation: tuple[Number(), Number()] = (0.01, 0.99)   # volume quantiles of the cut
+    fibre_coarse_grain: Number(ge=1.0, le=10.0) = 1.0
     rolling_model: Literal["constant", "epsd"] = "constant"
-    settle_time_s: float = Field(1.0e-3, ge=0)
-    final_settle_time_s: float = Field(0.3e-3, ge=0)
-    spread_distance_m: Optional[float] = Field(None, gt=0)  # roller axis travel; None = bed length
+    settle_time_s: Number(ge=0, le=1.0) = 1.0e-3
+    final_settle_time_s: Number(ge=0, le=1.0) = 0.3e-3
+    spread_distance_m: Number(gt=0, le=0.2, optional=True) = None  # roller axis travel; None = bed length
     snapshots: int = Field(10, ge=0, le=10000)             # VTU snapshots during spreading
     checkpoint_interval_steps: int = Field(50_000, ge=100)
-    skin_fraction: float = Field(0.2, gt=0, le=2.0)        # Verlet skin / smallest radius
+    skin_fraction: Number(gt=0, le=2.0) = 0.2              # Verlet skin / smallest radius
 
     @model_validator(mode="after")
     def _geometry(self):

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from ...errors import InputError, from_validation
 from ...materials import load_material
+from ...schema import FINITE_INPUT
 
 # Column layout of the pair table (float64 [S+1, S+1, NPAR]).
 P_E, P_G, P_MU, P_BETA, P_MUR, P_W, P_E_IN = range(7)
@@ -23,7 +24,7 @@ NPAR = 7
 
 
 class Elastic(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     shear_modulus_Pa: float = Field(gt=0)
     poisson_ratio: float = Field(gt=-1.0, lt=0.5)
 
@@ -33,7 +34,7 @@ class Elastic(BaseModel):
 
 
 class Species(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     name: str
     shape: Literal["sphere", "fibre"] = "sphere"
     density_kg_m3: float = Field(gt=0)
@@ -53,7 +54,7 @@ class Species(BaseModel):
 
 
 class Pair(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     friction: float = Field(ge=0)
     restitution: float = Field(gt=0, le=1)
     rolling_friction: float = Field(ge=0)
@@ -63,7 +64,7 @@ class Pair(BaseModel):
 class DemMaterial(BaseModel):
     """The `[dem]` table of a material (parsed from `Material.dem`)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = FINITE_INPUT
     shear_modulus_Pa: float = Field(gt=0)
     poisson_ratio: float = Field(gt=-1.0, lt=0.5)
     wall: Elastic

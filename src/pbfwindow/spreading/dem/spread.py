@@ -24,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ...errors import InputError
+from ...limits import check as check_bound
 from ...io import atomic_path, inside, load_npz, out_dir as make_out_dir, save_npz, write_json, write_text
 from ...materials import load_material
 from ...particles import ParticleState
@@ -58,6 +59,13 @@ def _species_psds(case: SpreadCase, dem: DemMaterial):
         psd = fit_psd(s.d10_um * 1e-6, s.d50_um * 1e-6, s.d90_um * 1e-6, tuple(case.psd_truncation))
         out.append(psd)
     return out
+
+
+def _body_count(estimate: float, species: str) -> float:
+    """The estimated number of bodies of a species, refused beyond the particles bound."""
+    check_bound("particles", estimate, f"pile of species {species}", f"{estimate:.3g} bodies",
+                "powder_mass_kg / dose_factor / bed size")
+    return estimate
 
 
 def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
@@ -98,7 +106,7 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
         if s.shape == "sphere":
             first = counted and k == sph[0]
             n = case.particles if first else \
-                max(1, int(round(mass_k / (s.density_kg_m3 * psd.mean_volume_m3()))))
+                max(1, int(round(_body_count(mass_k / (s.density_kg_m3 * psd.mean_volume_m3()), s.name))))
             d_s = psd.sample(n, rng)
             for d in d_s:
                 bodies.append((np.zeros((1, 3)), np.array([0.5 * d]), k, s.density_kg_m3))
@@ -106,6 +114,8 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
                 total = float(np.sum(np.pi / 6 * d_s**3)) * s.density_kg_m3 / s.mass_fraction
         else:
             df = s.fibre_diameter_um * 1e-6 * cg
+            length = cg * (6.0 / np.pi * psd.mean_volume_m3()) ** (1.0 / 3.0)   # a typical fibre
+            _body_count(mass_k / (s.density_kg_m3 * 0.25 * np.pi * df**2 * length), s.name)
             got = 0.0
             while got < mass_k:
                 L = float(psd.sample(1, rng)[0]) * cg
@@ -135,6 +145,16 @@ def _pile_length(bulk_volume_m3: float, width: float, radius: float, gap: float,
 
 
 # ----------------------------------------------------------------------------- set-up
+def phase_steps(case: SpreadCase, dt: float) -> tuple[int, int, int]:
+    """(settle, spread, final settle) step counts at time step dt, refused beyond the
+    dem_steps bound (pbfwindow.limits) before anything is allocated for them."""
+    n = (case.settle_time_s / dt, max(1.0, case.travel_m / case.speed_m_s / dt), case.final_settle_time_s / dt)
+    total = sum(n) if not case.max_steps else min(sum(n), case.max_steps)
+    check_bound("dem_steps", total, "time step (s)", dt,
+                f"{case.travel_m:g} m at {case.speed_m_s:g} m/s plus the settling")
+    return int(round(n[0])), max(1, int(round(n[1]))), int(round(n[2]))
+
+
 @dataclass
 class Setup:
     case: SpreadCase
@@ -197,6 +217,7 @@ def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
         dt = case.time_step_s
     else:
         dt = case.time_step_safety * dt_r
+    phase_steps(case, dt)   # the step count is bounded before the factory allocates anything
     # --- base ---
     pos_l, rad_l, rho_l, spec_l, cid_l, fix_l = [], [], [], [], [], []
     base_top = 0.0
@@ -210,7 +231,10 @@ def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
         k0, psd0 = base_psd
         if h <= psd0.d_min_m:
             raise InputError("base_thickness_m", h, f"must exceed the smallest diameter {psd0.d_min_m:.3g} m")
-        nbase = int(1.6 * 0.35 * (x_base[1] - x_base[0]) * W * h / psd0.mean_volume_m3()) + 1
+        nbase_est = 1.6 * 0.35 * (x_base[1] - x_base[0]) * W * h / psd0.mean_volume_m3()
+        check_bound("particles", nbase_est, "particle base", f"{nbase_est:.3g} particles",
+                    "bed_length_m x bed_width_m x base_thickness_m")
+        nbase = int(nbase_est) + 1
         d = psd0.sample(nbase, rng)
         d = d[d < h]
         bpos = deposit([(np.zeros((1, 3)), np.array([0.5 * x])) for x in d], x_base, W, rng,
@@ -386,10 +410,8 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
         eng = setup.engine
         step_sphere_wall = 0.0
     dt = setup.dt
-    n_settle = int(round(case.settle_time_s / dt))
+    n_settle, n_spread, n_final = phase_steps(case, dt)
     travel = case.travel_m
-    n_spread = max(1, int(round(travel / case.speed_m_s / dt)))
-    n_final = int(round(case.final_settle_time_s / dt))
     n_total = n_settle + n_spread + n_final
     stop_at = min(n_total, case.max_steps) if case.max_steps else n_total
     events = {n_settle, n_settle + n_spread, n_total, stop_at, n_settle + n_spread // 2}
@@ -399,7 +421,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
     snap_steps = {n_settle + (n_spread * k) // case.snapshots for k in range(1, case.snapshots + 1)} \
         if case.snapshots else set()
     snap_steps |= {0, n_settle, n_total}
-    events |= set(range(case.checkpoint_interval_steps, n_total, case.checkpoint_interval_steps))
+    events |= set(range(case.checkpoint_interval_steps, stop_at, case.checkpoint_interval_steps))
     events = sorted(e for e in events if e <= stop_at)
 
     def set_walls(k):
