@@ -7,6 +7,7 @@ place, so an interrupted run never leaves a half-written CSV/JSON/PNG behind.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io as _io
 import json
 import os
@@ -98,6 +99,15 @@ def existing_file(path, what: str) -> Path:
     if not p.is_file():
         raise InputError(what, str(path), "file not found")
     return p
+
+
+def file_digest(path) -> str:
+    """A file's content hash (sha256, 16 hex digits): its identity wherever it lies."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
 
 
 def read_json(path, what: str = "JSON file") -> dict:

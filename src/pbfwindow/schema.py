@@ -18,6 +18,7 @@ may be empty (None, "" or NaN read as None).
 
 from __future__ import annotations
 
+import argparse
 import math
 from typing import Annotated, Any, ClassVar, Optional
 
@@ -86,7 +87,6 @@ def Cell(*, gt=None, ge=None, lt=None, le=None):  # noqa: N802 (a type)
 def arg_number(*, gt=None, ge=None, lt=None, le=None):
     """An argparse `type` for a number flag with the same rule as `Number` (finite, within bounds):
     a bad value is argparse's one-line error (exit 2) naming the flag, the value and the range."""
-    import argparse
     check = _number_check(gt, ge, lt, le, None)
 
     def parse(text: str) -> float:
@@ -101,7 +101,6 @@ def arg_number(*, gt=None, ge=None, lt=None, le=None):
 
 def arg_int(*, ge=None, le=None):
     """An argparse `type` for an integer flag within [ge, le] (one-line error, exit 2)."""
-    import argparse
     rule = ("an integer" + (f" in [{ge}, {le}]" if ge is not None and le is not None else
                             f" >= {ge}" if ge is not None else f" <= {le}" if le is not None else ""))
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -20,6 +21,10 @@ from tqdm.auto import tqdm
 
 from .errors import InputError
 from .io import read_json, write_json
+from .limits import bound
+
+#: how a path inside the sweep's folder (the store's parent) is written in a stored point
+ROOT_MARK = "@root"
 
 
 class PointFailed(RuntimeError):
@@ -27,9 +32,62 @@ class PointFailed(RuntimeError):
     reported at once, not retried, and the sweep goes on."""
 
 
-def point_key(task: dict) -> str:
-    blob = json.dumps(task, sort_keys=True, default=str).encode()
+class PointsFailed(InputError):
+    """Points of a sweep failed: the first one and its reason, as one line (exit code 2)."""
+
+
+def portable(obj, root: str | None):
+    """obj (plain data) with every absolute path inside `root` written relative to it
+    (ROOT_MARK/...), so that a moved sweep folder keeps its keys and its stored results."""
+    if root is None:
+        return json.loads(json.dumps(obj, default=str))
+    if isinstance(obj, dict):
+        return {str(k): portable(v, root) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [portable(v, root) for v in obj]
+    if isinstance(obj, str) and os.path.isabs(obj) and (obj == root or obj.startswith(root + os.sep)):
+        return ROOT_MARK + obj[len(root):].replace(os.sep, "/")
+    return json.loads(json.dumps(obj, default=str))
+
+
+def localized(obj, root: str | None):
+    """The reverse of `portable`: ROOT_MARK paths back under `root` (this folder's place now)."""
+    if root is None:
+        return obj
+    if isinstance(obj, dict):
+        return {k: localized(v, root) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [localized(v, root) for v in obj]
+    if isinstance(obj, str) and (obj == ROOT_MARK or obj.startswith(ROOT_MARK + "/")):
+        return root + obj[len(ROOT_MARK):].replace("/", os.sep)
+    return obj
+
+
+def point_key(task: dict, root: str | None = None) -> str:
+    """The store key of a task: a hash of its portable form (paths inside `root` relative)."""
+    blob = json.dumps(portable(task, root), sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def check_workers(workers: int | None) -> None:
+    """--workers: None (one per core) or an integer in [1, $PBFWINDOW_MAX_WORKERS]."""
+    hi = int(bound("workers"))
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or not 1 <= workers <= hi):
+        raise InputError("--workers", workers, f"must be an integer in [1, {hi}]")
+
+
+def _client(scheduler: str, workers: int | None):
+    """(client, cluster or None) for 'local' (a LocalCluster) or a scheduler address."""
+    from dask.distributed import Client, LocalCluster   # dask: only for a cluster
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        return Client(cluster), cluster
+    try:
+        return Client(scheduler, timeout="10s"), None
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError("--scheduler", scheduler, f"no Dask scheduler answers there ({exc})") from None
 
 
 @dataclass
@@ -56,18 +114,22 @@ def _run_with_retries(fn, task, retries):
 def run_points(fn: Callable[[dict], dict], tasks: list[dict], store_dir: str | Path | None = None,
                *, scheduler: str | None = None, retries: int = 1, progress: bool = True,
                desc: str = "points", workers: int | None = None) -> SweepOutcome:
+    """Run fn on every task, each finished point stored at once under store_dir (keyed by
+    its portable form: paths inside the store's parent folder relative to it)."""
+    check_workers(workers)
     store = Path(store_dir) if store_dir is not None else None
+    root = str(store.resolve().parent) if store is not None else None
     if store is not None:
         store.mkdir(parents=True, exist_ok=True)
     results: list = [None] * len(tasks)
     todo, reused = [], 0
     for idx, task in enumerate(tasks):
-        f = store / f"{point_key(task)}.json" if store is not None else None
+        f = store / f"{point_key(task, root)}.json" if store is not None else None
         if f is not None and f.is_file():
             try:
                 rec = read_json(f)
-                if rec.get("task") == json.loads(json.dumps(task, default=str)):
-                    results[idx] = rec["result"]
+                if rec.get("task") == portable(task, root):
+                    results[idx] = localized(rec["result"], root)
                     reused += 1
                     continue
             except Exception:
@@ -82,7 +144,8 @@ def run_points(fn: Callable[[dict], dict], tasks: list[dict], store_dir: str | P
             return
         results[idx] = res
         if store is not None:
-            write_json(store / f"{point_key(tasks[idx])}.json", {"task": tasks[idx], "result": res})
+            write_json(store / f"{point_key(tasks[idx], root)}.json",
+                       {"task": portable(tasks[idx], root), "result": portable(res, root)})
 
     bar = tqdm(total=len(tasks), initial=reused, desc=desc, disable=not progress, unit="pt")
     if scheduler is None:
@@ -91,14 +154,8 @@ def run_points(fn: Callable[[dict], dict], tasks: list[dict], store_dir: str | P
             done(idx, res, err)
             bar.update(1)
     else:
-        from dask.distributed import Client, LocalCluster, as_completed   # dask: only for a cluster
-        cluster = None
-        if scheduler == "local":
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
-            client = Client(cluster)
-        else:
-            client = Client(scheduler)
+        from dask.distributed import as_completed   # dask: only for a cluster
+        client, cluster = _client(scheduler, workers)
         try:
             futs = {client.submit(_run_with_retries, fn, tasks[i], retries, pure=False): i for i in todo}
             for fut in as_completed(futs):

@@ -27,9 +27,8 @@ def _command_modules():
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # argparse's own errors are bad input too: exit 2
-        self.print_usage(sys.stderr)
-        print(f"pbfwindow: error: {message}", file=sys.stderr)
+    def error(self, message):  # argparse's own errors are bad input too: one line, exit 2
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
 
 

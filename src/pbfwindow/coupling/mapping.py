@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import InputError, require_positive
+from ..io import file_digest
 from ..particles import ParticleState
 from ..sintering.thermal.bed import BedField
 from ..sintering.thermal.mesh import Mesh
@@ -228,6 +229,7 @@ class LayerBed:
     smoothing_m: float | None = None   # mapping smoothing length; None: the layer's D50
     source: str = ""                   # the path as the user gave it (sinter.json "layer_state")
     layer_thickness_m: float = 0.0     # the layer's roller gap
+    digest: str = ""                   # the file's content hash (its identity in the resume key)
 
     @classmethod
     def load(cls, path, smoothing_m: float | None = None) -> "LayerBed":
@@ -235,12 +237,13 @@ class LayerBed:
         resolved = str(Path(path).resolve())
         state = ParticleState.load(resolved)
         sm = None if smoothing_m is None else float(require_positive("smoothing (m)", smoothing_m))
-        return cls(resolved, sm, str(path), float(state.layer_thickness_m))
+        return cls(resolved, sm, str(path), float(state.layer_thickness_m), file_digest(resolved))
 
     @property
     def key(self) -> dict:
         """What identifies the bed in each track's task (and its resume key)."""
-        key = {"layer_state_path": self.path}
+        # the content, not the place: a moved study folder still resumes its tracks
+        key = {"layer_state_sha256": self.digest or file_digest(self.path)}
         if self.smoothing_m is not None:
             key["smoothing_m"] = self.smoothing_m
         return key

@@ -27,7 +27,7 @@ from ..io import inside, read_csv, write_csv, write_json
 from ..io import out_dir as make_out_dir
 from ..materials import Material, load_material
 from ..schema import Number, Record
-from ..sweep import run_points
+from ..sweep import PointsFailed, run_points
 from . import laser
 from .laser import DEFAULT_MACHINE, energy_density_J_mm2
 from .mechanics.elastic import ElasticProperties
@@ -195,8 +195,9 @@ def sinter_sweep(material: Material | str, points=None, settings: SinteringSetti
     fn = _track_task if bed is None else partial(_track_task, bed=bed)
     out = run_points(fn, tasks, store_dir, scheduler=scheduler, progress=progress, desc="tracks")
     if out.failed:
-        msgs = "; ".join(f"P={t['power_W']} W v={t['speed_mm_s']} mm/s: {e}" for t, e in out.failed)
-        raise RuntimeError(f"{len(out.failed)} sweep point(s) failed: {msgs}")
+        t, err = out.failed[0]
+        raise PointsFailed("sweep point", f"P = {t['power_W']:g} W, v = {t['speed_mm_s']:g} mm/s", f"failed: {err}",
+                           f"{len(out.failed)} of {len(tasks)} points failed; the finished ones are kept")
     rows = melt_pool_rows(out.results, s.spot_diameter_mm)
     return sorted(rows, key=lambda r: r.energy_density_J_mm2)
 

@@ -2,13 +2,33 @@
 
 from __future__ import annotations
 
+import argparse
+import re
+
 from ...io import read_json
+from ...limits import bound
 from ...materials import load_material
+from ...schema import arg_number
 from ...sintering.calibration import apply_calibration
 from ...sintering.laser import DEFAULT_MACHINE, SPOT_DIAMETER_MM, spot_radius_m
 from ...sintering.track import SinteringSettings
 from ...sintering.window import LaserWindow
 from ...spreading.window import SpreadingWindow
+
+
+#: --workers of a LocalCluster: 1 .. $PBFWINDOW_MAX_WORKERS (pbfwindow.limits)
+WORKERS_MAX = int(bound("workers"))
+#: --ranks of a LAMMPS run
+RANKS_MAX = 4096
+_ADDRESS = re.compile(r"^((tcp|tls|ucx|ws|wss)://)?[A-Za-z0-9_.\-]+:\d{1,5}$|^(tcp|tls|ucx|ws|wss)://\[[0-9A-Fa-f:]+\]:\d{1,5}$")
+
+
+def scheduler_arg(text: str) -> str:
+    """An argparse `type` for --scheduler: 'local', 'none' or a Dask scheduler address host:port."""
+    if text in ("local", "none") or _ADDRESS.match(text):
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r} is invalid: must be 'local', 'none' or a scheduler address "
+                                     "such as tcp://host:8786")
 
 
 def add_material(p, default="peek"):
@@ -17,22 +37,22 @@ def add_material(p, default="peek"):
 
 
 def add_sinter_options(p):
-    p.add_argument("--layer-thickness-mm", type=float, default=0.13, help="layer thickness t (default 0.13)")
-    p.add_argument("--spot-diameter-mm", type=float, default=SPOT_DIAMETER_MM,
+    p.add_argument("--layer-thickness-mm", type=arg_number(gt=0), default=0.13, help="layer thickness t (default 0.13)")
+    p.add_argument("--spot-diameter-mm", type=arg_number(gt=0), default=SPOT_DIAMETER_MM,
                    help=f"laser spot diameter (default {SPOT_DIAMETER_MM:g})")
     p.add_argument("--mesh", default="reference",
                    help="fine mesh: 'reference' (0.03 x 0.03 x 0.05 mm, METHOD 3.4), 'converged' "
                         "(0.03 x 0.03 x 0.01 mm) or 'dx,dy,dz' in mm (default reference)")
     p.add_argument("--calibration", metavar="calibration.json", help="optics from `pbfwindow calibrate`")
-    p.add_argument("--porosity", type=float, default=None,
+    p.add_argument("--porosity", type=arg_number(), default=None,
                    help="powder porosity (default: from the material's tap density)")
-    p.add_argument("--haz-outer-C", type=float, default=None,
+    p.add_argument("--haz-outer-C", type=arg_number(), default=None,
                    help="outer HAZ threshold (default: the melt onset)")
     for flag, key, what in (("--power-max-W", "power_max_W", "laser power limit"),
                             ("--speed-min-mm-s", "speed_min_mm_s", "scan speed minimum"),
                             ("--speed-max-mm-s", "speed_max_mm_s", "scan speed maximum")):
-        p.add_argument(flag, type=float, default=None, help=f"machine {what} (default {getattr(DEFAULT_MACHINE, key):g})")
-    p.add_argument("--scheduler", default=None,
+        p.add_argument(flag, type=arg_number(gt=0), default=None, help=f"machine {what} (default {getattr(DEFAULT_MACHINE, key):g})")
+    p.add_argument("--scheduler", default=None, type=scheduler_arg,
                    help="run the points on Dask: 'local' (a LocalCluster) or a scheduler address")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from importlib import resources
 
+from ...schema import arg_int
 from ...sintering.track import run_sinter
 from ...study.study import StudyCase, run_study
-from ._common import print_window
+from ._common import WORKERS_MAX, print_window
 from .study import print_study
 
 NAME = "demo"
@@ -17,7 +18,7 @@ ORDER = 1
 
 def add_arguments(p):
     p.add_argument("--out", default="pbfwindow-demo", metavar="DIR", help="output folder (default pbfwindow-demo)")
-    p.add_argument("--workers", type=int, default=None, help="Dask workers (default: one per core)")
+    p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None, help="Dask workers (default: one per core)")
     p.add_argument("--sintering-only", action="store_true",
                    help="only the sintering stage on the homogeneous tap-density bed (seconds)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -6,6 +6,7 @@ import argparse
 
 from ...errors import require_positive
 from ...particles import ParticleState
+from ...schema import arg_number
 from ...spreading.layer import analyze_layer
 
 NAME = "layer"
@@ -30,13 +31,13 @@ def add_arguments(p):
                    help="material key or TOML path (default: the state's meta 'material', if any)")
     p.add_argument("--out", default="layer_out", help="output folder (default: layer_out)")
     p.add_argument("--grid", type=_grid, default=(3, 3), help="sub-regions NXxNY (default 3x3)")
-    p.add_argument("--margin-fraction", type=float, default=0.2,
+    p.add_argument("--margin-fraction", type=arg_number(), default=0.2,
                    help="fraction of the spread length excluded at each end (default 0.2)")
-    p.add_argument("--height-step-um", type=float, default=None,
+    p.add_argument("--height-step-um", type=arg_number(gt=0), default=None,
                    help="height-map grid step in µm (default 1/4 of the median particle radius)")
-    p.add_argument("--roller-x-mm", type=float, default=None,
+    p.add_argument("--roller-x-mm", type=arg_number(), default=None,
                    help="roller position for the velocity-field picture (default: meta roller_x_m)")
-    p.add_argument("--roller-diameter-mm", type=float, default=None, help="roller diameter for the picture")
+    p.add_argument("--roller-diameter-mm", type=arg_number(gt=0), default=None, help="roller diameter for the picture")
 
 
 def run(args) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ...coupling.mapping import sinter_on_layer
+from ...schema import arg_number
 from ...sintering.track import read_points, run_sinter
 from ._common import add_material, add_sinter_options, print_window, sinter_inputs
 
@@ -23,7 +24,7 @@ def add_arguments(p):
     p.add_argument("--layer", metavar="STATE.npz", default=None,
                    help="run on this spread layer (a `pbfwindow spread` particle state) mapped onto the "
                         "thermal mesh instead of the homogeneous bed; its layer thickness is used")
-    p.add_argument("--smoothing-mm", type=float, default=None,
+    p.add_argument("--smoothing-mm", type=arg_number(gt=0), default=None,
                    help="smoothing length of the layer mapping (default the layer's D50)")
     p.add_argument("--out", default="sinter-out", metavar="DIR", help="output folder (default sinter-out)")
 
@@ -31,7 +32,8 @@ def add_arguments(p):
 def run(args) -> int:
     mat, s, machine = sinter_inputs(args)
     points = read_points(args.points) if args.points else None
-    run = dict(points=points, settings=s, out_dir=args.out, machine=machine, scheduler=args.scheduler,
+    run = dict(points=points, settings=s, out_dir=args.out, machine=machine,
+               scheduler=None if args.scheduler in (None, "none") else args.scheduler,
                vtu=args.vtu, progress=not args.quiet, mechanics=args.mechanics)
     if args.layer:
         res = sinter_on_layer(mat, args.layer, smoothing_m=None if args.smoothing_mm is None

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from ...schema import arg_int, arg_number
 from ...spreading.dem import spread
 from ...spreading.dem.case import SpreadCase
 from ...spreading.lammps.spread import spread_lammps
+from ._common import RANKS_MAX
 
 NAME = "spread"
 HELP = "spread one powder layer with the DEM engine (factory, settle, spread, settle)"
@@ -34,28 +36,28 @@ _FLAGS = {
 def add_arguments(p):
     p.add_argument("--case", metavar="FILE", help="TOML case file (fields of SpreadCase, SI units)")
     p.add_argument("--material", help="peek, peek-cf30, peek-cf50 or a material TOML path")
-    p.add_argument("--layer-thickness-mm", type=float, help="roller gap above the base (default 0.13)")
-    p.add_argument("--speed-m-s", type=float, help="roller translation speed (default 0.2)")
-    p.add_argument("--omega-rad-s", type=float, help="roller counter-rotation (default 5)")
-    p.add_argument("--roller-diameter-mm", type=float, help="default 5")
-    p.add_argument("--bed-length-mm", type=float, help="default 3")
-    p.add_argument("--bed-width-mm", type=float, help="periodic width (default 0.5)")
-    p.add_argument("--particles", type=int, help="pile particles of the sphere species (default 3000)")
-    p.add_argument("--powder-mass-g", type=float, help="pile mass instead of --particles")
-    p.add_argument("--seed", type=int, help="random seed (default 0)")
-    p.add_argument("--max-steps", type=int, help="stop after this many steps (benchmarks)")
+    p.add_argument("--layer-thickness-mm", type=arg_number(gt=0), help="roller gap above the base (default 0.13)")
+    p.add_argument("--speed-m-s", type=arg_number(gt=0), help="roller translation speed (default 0.2)")
+    p.add_argument("--omega-rad-s", type=arg_number(), help="roller counter-rotation (default 5)")
+    p.add_argument("--roller-diameter-mm", type=arg_number(gt=0), help="default 5")
+    p.add_argument("--bed-length-mm", type=arg_number(gt=0), help="default 3")
+    p.add_argument("--bed-width-mm", type=arg_number(gt=0), help="periodic width (default 0.5)")
+    p.add_argument("--particles", type=arg_int(ge=1, le=5_000_000), help="pile particles of the sphere species (default 3000)")
+    p.add_argument("--powder-mass-g", type=arg_number(gt=0), help="pile mass instead of --particles")
+    p.add_argument("--seed", type=arg_int(ge=0, le=2**32 - 1), help="random seed (default 0)")
+    p.add_argument("--max-steps", type=arg_int(ge=1), help="stop after this many steps (benchmarks)")
     p.add_argument("--base", choices=["particles", "wall"], help="fixed particle base (default) or smooth wall")
-    p.add_argument("--time-step-s", type=float, help="default: 0.2 x Rayleigh time of the smallest sphere")
-    p.add_argument("--shear-modulus-pa", type=float, help="override the material's DEM shear modulus")
-    p.add_argument("--fibre-coarse-grain", type=float, help="fibre coarse-graining factor (>= 1)")
-    p.add_argument("--snapshots", type=int, help="VTU snapshots during spreading (default 10)")
+    p.add_argument("--time-step-s", type=arg_number(gt=0), help="default: 0.2 x Rayleigh time of the smallest sphere")
+    p.add_argument("--shear-modulus-pa", type=arg_number(gt=0), help="override the material's DEM shear modulus")
+    p.add_argument("--fibre-coarse-grain", type=arg_number(), help="fibre coarse-graining factor (>= 1)")
+    p.add_argument("--snapshots", type=arg_int(ge=0, le=10000), help="VTU snapshots during spreading (default 10)")
     p.add_argument("--out", default="spread_out", metavar="DIR", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--engine", choices=["builtin", "lammps"], default="builtin",
                    help="built-in DEM engine (default) or LAMMPS (MPI; `pip install pbfwindow[lammps]` "
                         "or Debian's lammps)")
-    p.add_argument("--ranks", type=int, default=1, help="LAMMPS: MPI ranks (mpirun -np N)")
+    p.add_argument("--ranks", type=arg_int(ge=1, le=RANKS_MAX), default=1, help="LAMMPS: MPI ranks (mpirun -np N)")
     p.add_argument("--launcher", help="LAMMPS: launcher command instead of mpirun, e.g. 'srun'")
     p.add_argument("--lammps", metavar="EXE", help="LAMMPS executable (default: $PBFWINDOW_LAMMPS or lmp on PATH)")
     p.add_argument("--write-only", action="store_true",

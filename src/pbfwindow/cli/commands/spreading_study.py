@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from ...io import read_toml
+from ...schema import arg_int, arg_number
 from ...spreading.study import run_spreading_study
-from ._common import print_files, print_spreading_window
+from ._common import WORKERS_MAX, print_files, print_spreading_window, scheduler_arg
 
 NAME = "spreading-study"
 HELP = "run the spreading design (METHOD 2.2) and derive the spreading window and optimal thickness"
@@ -15,16 +16,16 @@ def add_arguments(p):
     p.add_argument("--material", default="peek", help="peek, peek-cf30, peek-cf50 or a TOML file")
     p.add_argument("--design", default="both", choices=["speed", "thickness", "both", "grid"],
                    help="speed study at t = 0.12 mm, thickness study at u = 0.2 m/s, both, or the full grid")
-    p.add_argument("--seeds", type=int, default=3, help="seeds per point (default 3)")
-    p.add_argument("--speeds-m-s", type=float, nargs="+", help="override the speeds")
-    p.add_argument("--thicknesses-mm", type=float, nargs="+", help="override the thicknesses")
+    p.add_argument("--seeds", type=arg_int(ge=1, le=100), default=3, help="seeds per point (default 3)")
+    p.add_argument("--speeds-m-s", type=arg_number(gt=0), nargs="+", help="override the speeds")
+    p.add_argument("--thicknesses-mm", type=arg_number(gt=0), nargs="+", help="override the thicknesses")
     p.add_argument("--case", metavar="FILE.toml", help="spreading case defaults (bed, particles, ...)")
-    p.add_argument("--particles", type=int, help="pile particles per run")
-    p.add_argument("--bed-length-mm", type=float)
-    p.add_argument("--bed-width-mm", type=float)
-    p.add_argument("--scheduler", default="local",
+    p.add_argument("--particles", type=arg_int(ge=1, le=5_000_000), help="pile particles per run")
+    p.add_argument("--bed-length-mm", type=arg_number(gt=0))
+    p.add_argument("--bed-width-mm", type=arg_number(gt=0))
+    p.add_argument("--scheduler", default="local", type=scheduler_arg,
                    help="'local' (a Dask LocalCluster, default), 'none' (in this process) or an address")
-    p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: cores)")
+    p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None, help="LocalCluster workers (default: cores)")
     p.add_argument("--out", default="spreading-out", metavar="DIR")
     p.add_argument("--quiet", action="store_true")
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ...io import read_json, read_toml
 from ...materials import load_material
+from ...schema import arg_number
 from ...spreading.window import SpreadingWindow, read_spreading_table
 from ._common import print_files, print_spreading_window
 
@@ -16,7 +17,7 @@ ORDER = 16
 def add_arguments(p):
     p.add_argument("tables", nargs="+", metavar="spreading.csv", help="tables of `pbfwindow spreading-study`")
     p.add_argument("--criteria", metavar="FILE.toml", help="acceptance criteria (WindowCriteria fields)")
-    p.add_argument("--speed-m-s", type=float, default=None, help="speed to choose the optimal thickness at")
+    p.add_argument("--speed-m-s", type=arg_number(gt=0), default=None, help="speed to choose the optimal thickness at")
     p.add_argument("--out", default="spreading-window", metavar="DIR")
 
 

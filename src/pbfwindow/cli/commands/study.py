@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from ...schema import arg_int
 from ...sintering.window import LaserWindow
 from ...study.study import StudyCase, run_study
-from ._common import print_window
+from ._common import RANKS_MAX, WORKERS_MAX, print_window, scheduler_arg
 
 NAME = "study"
 HELP = "run the whole method from a TOML case and write report.html + study.json"
@@ -13,16 +14,16 @@ ORDER = 10
 
 def add_arguments(p):
     p.add_argument("case", nargs="?", metavar="CASE.toml", help="study case (default: all defaults, PEEK)")
-    p.add_argument("--scheduler", default="local",
+    p.add_argument("--scheduler", default="local", type=scheduler_arg,
                    help="'local' (Dask LocalCluster, default), 'none' or a scheduler address")
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None)
     p.add_argument("--out", default="study-out", metavar="DIR")
     p.add_argument("--heterogeneous", action="store_true",
                    help="also sinter the optimal and a poor (fastest, thinnest) spread layer mapped onto the thermal "
                         "mesh, windows side by side (same as [sintering] heterogeneous = true)")
     p.add_argument("--engine", choices=["builtin", "lammps"], default=None,
                    help="DEM engine of the spreading stage (default: the case's, builtin)")
-    p.add_argument("--ranks", type=int, default=None, help="MPI ranks per LAMMPS run (with --engine lammps)")
+    p.add_argument("--ranks", type=arg_int(ge=1, le=RANKS_MAX), default=None, help="MPI ranks per LAMMPS run (with --engine lammps)")
     p.add_argument("--launcher", default=None, help="LAMMPS launcher, e.g. 'mpirun -np {ranks}'")
     p.add_argument("--lammps", metavar="EXE", default=None, help="LAMMPS executable")
     p.add_argument("--quiet", action="store_true")
