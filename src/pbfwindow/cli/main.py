@@ -26,6 +26,9 @@ def _command_modules():
     return sorted(mods, key=lambda m: getattr(m, "ORDER", 50))
 
 
+RESUME_HINT = "run the same command again to resume"
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse's own errors are bad input too: one line, exit 2
         print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
@@ -40,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP))
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _resume_hint=getattr(mod, "RESUME_HINT", RESUME_HINT))
     return parser
 
 
@@ -53,12 +56,17 @@ def main(argv=None) -> int:
     try:
         return int(args._run(args) or 0)
     except InputError as exc:
-        print(f"pbfwindow {args.command}: error: {exc}", file=sys.stderr)
+        print(f"pbfwindow {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"pbfwindow {args.command}: interrupted; finished results are kept, "
-              "run the same command again to resume", file=sys.stderr)
+              f"{getattr(args, '_resume_hint', RESUME_HINT)}", file=sys.stderr)
         return 130
+
+
+def one_line(text: str) -> str:
+    """A message on one line (a LAMMPS log tail, a nested error: its lines joined by ' | ')."""
+    return " | ".join(ln.strip() for ln in text.splitlines() if ln.strip())
 
 
 if __name__ == "__main__":  # pragma: no cover

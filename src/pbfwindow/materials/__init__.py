@@ -16,7 +16,7 @@ from typing import Annotated, Any, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from ..errors import InputError
+from ..errors import InputError, from_validation
 from ..schema import FINITE_INPUT, Number
 
 Positive = Number(gt=0)
@@ -102,14 +102,15 @@ class Optics(BaseModel):
     """Laser absorption of the powder bed (METHOD 3.2): calibrated, not published."""
 
     model_config = FINITE_INPUT
-    attenuation_per_m: Positive
-    absorptivity: float = Field(gt=0.0, le=2.0)
+    attenuation_per_m: Number(ge=1.0, le=1e9)    # penetration depth 1 nm .. 1 m
+    absorptivity: Number(gt=0.0, le=2.0)
     calibration_note: str = ""
 
 
 class Material(BaseModel):
     model_config = FINITE_INPUT
-    key: str
+    # a key is a name, never text: it goes into file names and LAMMPS deck comments
+    key: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}$")
     name: str
     description: str = ""
     solid: Solid
@@ -135,10 +136,14 @@ class Material(BaseModel):
         """Stable sintering region: melt end .. decomposition onset (METHOD 1.3)."""
         return (self.thermal.melt_end_C, self.thermal.decomposition_C)
 
-    def with_optics(self, attenuation_per_m: float, absorptivity: float, note: str = "") -> "Material":
-        return self.model_copy(update={"optics": Optics(attenuation_per_m=attenuation_per_m,
-                                                          absorptivity=absorptivity,
-                                                          calibration_note=note)})
+    def with_optics(self, attenuation_per_m: float, absorptivity: float, note: str = "",
+                    where: str = "optics.") -> "Material":
+        """The material with these optics; a value out of range is an InputError named `where` + field."""
+        try:
+            optics = Optics(attenuation_per_m=attenuation_per_m, absorptivity=absorptivity, calibration_note=note)
+        except ValidationError as exc:
+            raise from_validation(exc, where) from None
+        return self.model_copy(update={"optics": optics})
 
     def with_porosity(self, porosity: float) -> "Material":
         """Same material with the powder porosity set (e.g. measured by the DEM layer)."""

@@ -13,24 +13,35 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from pydantic import ConfigDict
 from scipy.optimize import least_squares
 
 from ..errors import InputError
 from ..io import read_csv
 from ..materials import Material, load_material
-from .track import SinteringSettings, simulate_track
+from ..schema import Number, Record
 from .thermal import BedProperties
+from .thermal.properties import T_GRID_MAX_C
+from .track import POWER_MAX_W, SPEED_MAX_MM_S, SPEED_MIN_MM_S, SinteringSettings, simulate_track
 
 REFERENCE_COLUMNS = ["power_W", "speed_mm_s", "width_mm", "depth_mm", "peak_temperature_C"]
 
 
+class ReferenceRow(Record):
+    """A reference melt pool: its point (within a sweep point's range) and its figures."""
+
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)   # other columns (haz_mm, ...) pass
+    power_W: Number(gt=0, le=POWER_MAX_W)
+    speed_mm_s: Number(ge=SPEED_MIN_MM_S, le=SPEED_MAX_MM_S)
+    width_mm: Number(gt=0, le=100.0)
+    depth_mm: Number(gt=0, le=100.0)
+    peak_temperature_C: Number(lt=T_GRID_MAX_C)    # the model's temperature range
+
+
 def read_reference(path) -> list[dict]:
     rows = read_csv(path, REFERENCE_COLUMNS, what="reference melt-pool file")
-    for i, r in enumerate(rows, start=1):
-        for c in ("power_W", "speed_mm_s", "width_mm", "depth_mm"):
-            if not r[c] > 0:
-                raise InputError(f"reference row {i} {c}", r[c], "must be > 0")
-    return rows
+    return [dict(r, **ReferenceRow.model_validate(r, where=f"reference row {i} ").model_dump(
+        include=set(REFERENCE_COLUMNS))) for i, r in enumerate(rows, start=1)]
 
 
 def calibrate(reference: list[dict], material: Material | str = "peek", *, fit_absorptivity: bool = False,
@@ -91,14 +102,13 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *, fit_a
             "model_evaluations": len(evals), "settings": s.model_dump(), "rows": rows, "warning": warn}
 
 
-def apply_calibration(material: Material, calibration: dict) -> Material:
-    """The material with the optics of a calibration.json."""
-    try:
-        beta = float(calibration["attenuation_per_m"])
-        A = float(calibration["absorptivity"])
-    except (KeyError, TypeError, ValueError):
-        raise InputError("calibration file", "attenuation_per_m/absorptivity",
-                         "must hold numeric 'attenuation_per_m' and 'absorptivity'") from None
-    if not beta > 0 or not A > 0:
-        raise InputError("calibration", (beta, A), "attenuation and absorptivity must be > 0")
-    return material.with_optics(beta, A, note=f"from calibration file ({calibration.get('material', '?')})")
+def apply_calibration(material: Material, calibration: dict, what: str = "calibration file") -> Material:
+    """The material with the optics of a calibration.json (each value checked: finite, in range)."""
+    if not isinstance(calibration, dict):
+        raise InputError(what, type(calibration).__name__, "must be a JSON object (calibration.json)")
+    missing = [k for k in ("attenuation_per_m", "absorptivity") if k not in calibration]
+    if missing:
+        raise InputError(what, missing, "must hold numeric 'attenuation_per_m' and 'absorptivity'")
+    return material.with_optics(calibration["attenuation_per_m"], calibration["absorptivity"],
+                                note=f"from calibration file ({calibration.get('material', '?')})",
+                                where=f"{what} ")

@@ -35,6 +35,7 @@ from .mechanics.history import MechanicsSettings, mechanics_from_thermal
 from .melt_pool import MELT_POOLS_CSV_COLUMNS, MeltPool, MeltPoolRow, melt_pool_metrics, melt_pool_row, melt_pool_rows
 from .thermal import MESH_PRESETS, Beam, BedField, BedProperties, build_mesh, simulate, single_track
 from .thermal.mesh import Mesh
+from .thermal.properties import T_GRID_MAX_C
 from .thermal.solver import ThermalResult
 from .window import BedOptics, LaserWindow, window_from_melt_pools
 
@@ -59,6 +60,39 @@ def parse_mesh(spec) -> tuple[float, float, float]:
     for a, v in zip("xyz", vals):
         require_positive(f"mesh size d{a}", v)
     return vals
+
+
+#: The range of a sweep point: a polymer machine's laser and scanner, with room to spare
+#: (METHOD 4's points lie at 8-32 W and 1000-4000 mm/s).
+POWER_MAX_W = 1000.0
+SPEED_MIN_MM_S, SPEED_MAX_MM_S = 1.0, 100_000.0
+
+
+class SweepPoint(Record):
+    """One (P, v) point of a sweep."""
+
+    power_W: Number(gt=0, le=POWER_MAX_W)
+    speed_mm_s: Number(ge=SPEED_MIN_MM_S, le=SPEED_MAX_MM_S)
+
+
+def check_points(points, where: str = "points") -> list[tuple[float, float]]:
+    """(power_W, speed_mm_s) pairs, each within SweepPoint's range; at least one."""
+    pts = list(points)
+    if not pts:
+        raise InputError(where, "[]", "need at least one (power_W, speed_mm_s) point")
+    out = []
+    for i, pt in enumerate(pts, start=1):
+        if isinstance(pt, Mapping):
+            data = pt
+        else:
+            try:
+                P, v = pt
+            except (TypeError, ValueError):
+                raise InputError(f"{where} row {i}", pt, "must be a pair (power_W, speed_mm_s)") from None
+            data = {"power_W": P, "speed_mm_s": v}
+        p = SweepPoint.model_validate(data, where=f"{where} row {i} ")
+        out.append((p.power_W, p.speed_mm_s))
+    return out
 
 
 class SinteringSettings(Record):
@@ -162,6 +196,21 @@ def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:
     return row.model_dump()
 
 
+def check_sweep(material: Material, points, settings: SinteringSettings) -> list[tuple[float, float]]:
+    """Everything a sweep needs, checked before its first track: the points (default: DEFAULT_POINTS),
+    the optics, the mesh (not too coarse for the spot, within the mesh-node bound) and the HAZ
+    threshold.  Returns the points."""
+    pts = check_points(points if points is not None else DEFAULT_POINTS)
+    beam = beam_of(material, settings)
+    build_mesh((0.0, settings.track_length_m, 0.0, 0.0), settings.mesh, beam.spot_radius_m,
+               settings.layer_thickness_m, beam.attenuation_per_m)
+    preheat = material.powder.preheat_C if settings.preheat_C is None else settings.preheat_C
+    haz = settings.haz_outer_C
+    if haz is not None and not preheat < haz < T_GRID_MAX_C:
+        raise InputError("haz_outer_C", haz, f"must lie between the preheat {preheat:g} C and {T_GRID_MAX_C:g} C")
+    return pts
+
+
 def sinter_sweep(material: Material | str, points=None, settings: SinteringSettings | None = None,
                  *, store_dir=None, scheduler: str | None = None, progress: bool = True,
                  vtu_dir=None, bed: BedBuilder | None = None) -> list[MeltPoolRow]:
@@ -174,15 +223,7 @@ def sinter_sweep(material: Material | str, points=None, settings: SinteringSetti
     """
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinteringSettings()
-    pts = list(points) if points is not None else list(DEFAULT_POINTS)
-    if not pts:
-        raise InputError("points", "[]", "need at least one (power_W, speed_mm_s) point")
-    for P, v in pts:
-        require_positive("power_W", P)
-        require_positive("speed_mm_s", v)
-    beam = beam_of(material, s)  # fail early: no optics, a mesh too coarse for the spot
-    build_mesh((0.0, s.track_length_m, 0.0, 0.0), s.mesh, beam.spot_radius_m, s.layer_thickness_m,
-               beam.attenuation_per_m)
+    pts = check_sweep(material, points, s)
     mat = material.model_dump()
     tasks = [{"material": mat, "settings": s.model_dump(), "power_W": float(P), "speed_mm_s": float(v)}
              for P, v in pts]
@@ -205,12 +246,7 @@ def sinter_sweep(material: Material | str, points=None, settings: SinteringSetti
 def read_points(path) -> list[tuple[float, float]]:
     """A points CSV with columns power_W, speed_mm_s."""
     rows = read_csv(path, ["power_W", "speed_mm_s"], what="points file")
-    pts = []
-    for i, r in enumerate(rows, start=1):
-        require_positive(f"points file row {i} power_W", r["power_W"])
-        require_positive(f"points file row {i} speed_mm_s", r["speed_mm_s"])
-        pts.append((r["power_W"], r["speed_mm_s"]))
-    return pts
+    return check_points([(r["power_W"], r["speed_mm_s"]) for r in rows], where="points file")
 
 
 class SinteringRun(BaseModel):

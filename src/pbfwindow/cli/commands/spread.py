@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ...errors import InputError
 from ...schema import arg_int, arg_number
 from ...spreading.dem import spread
 from ...spreading.dem.case import SpreadCase
@@ -11,6 +12,7 @@ from ._common import RANKS_MAX
 NAME = "spread"
 HELP = "spread one powder layer with the DEM engine (factory, settle, spread, settle)"
 ORDER = 10
+RESUME_HINT = "run the same command again with --resume to continue from the checkpoint"
 
 # flag -> (case field, factor to SI)
 _FLAGS = {
@@ -72,9 +74,19 @@ def case_from_args(args):
         v = getattr(args, flag, None)
         if v is not None:
             kw[fieldname] = v * f if f is not None else v
-    if args.case:
-        return SpreadCase.from_toml(args.case, **kw)
-    return SpreadCase.build(**kw)
+    try:
+        return SpreadCase.from_toml(args.case, **kw) if args.case else SpreadCase.build(**kw)
+    except InputError as exc:
+        raise _as_flag(exc, args) from None
+
+
+def _as_flag(exc: InputError, args) -> InputError:
+    """A case field's error named after the flag that set it, with the flag's value."""
+    for flag, (fieldname, f) in _FLAGS.items():
+        if exc.field == fieldname and getattr(args, flag, None) is not None:
+            unit = f" ({fieldname} in SI units)" if f not in (None, 1.0) else ""
+            return InputError("--" + flag.replace("_", "-"), getattr(args, flag), exc.allowed + unit)
+    return exc
 
 
 def run(args) -> int:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import InputError, require_positive
+from ...limits import check as check_bound
 
 #: Fine-mesh spacings (dx, dy, dz) in metres.  'reference' is METHOD 3.4's mesh;
 #: 'converged' is fine enough that w, d, T_max change < 0.5 % on refinement
@@ -86,6 +87,13 @@ class Mesh:
                                 nid(i + 1, j + 1, k), nid(i, j + 1, k)])
 
 
+def _check_nodes(nodes: float, spacing_m, attenuation_per_m: float) -> None:
+    dx, dy, dz = spacing_m
+    check_bound("mesh_nodes", nodes, "mesh (dx, dy, dz in mm)",
+                f"{dx * 1e3:g}, {dy * 1e3:g}, {dz * 1e3:g}",
+                f"fine spacing and depth: 4 / attenuation {attenuation_per_m:g} 1/m or 3 layers")
+
+
 def build_mesh(path_bbox: tuple[float, float, float, float], spacing_m: tuple[float, float, float],
                spot_radius_m: float, layer_thickness_m: float, attenuation_per_m: float,
                margin_m: float = 0.6e-3, depth_m: float | None = None,
@@ -109,7 +117,11 @@ def build_mesh(path_bbox: tuple[float, float, float, float], spacing_m: tuple[fl
     pad = 1.5 * r
     fine_depth = max(3.0 * layer_thickness_m, 4.0 / attenuation_per_m)
     depth = depth_m if depth_m is not None else fine_depth + margin_m
+    # the fine window alone, before any axis is made: refused beyond the mesh-node bound
+    fine = ((x1 - x0 + 2 * pad) / dx + 1) * ((y1 - y0 + 2 * pad) / dy + 1) * (fine_depth / dz + 1)
+    _check_nodes(fine, spacing_m, attenuation_per_m)
     x = graded_axis(x0 - pad, x1 + pad, dx, x0 - pad - margin_m, x1 + pad + margin_m, growth)
     y = graded_axis(y0 - pad, y1 + pad, dy, y0 - pad - margin_m, y1 + pad + margin_m, growth)
     z = graded_axis(0.0, fine_depth, dz, 0.0, max(depth, fine_depth), growth)
+    _check_nodes(len(x) * len(y) * len(z), spacing_m, attenuation_per_m)
     return Mesh(x=x, y=y, z=z, fine_spacing_m=(dx, dy, dz))

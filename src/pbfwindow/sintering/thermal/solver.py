@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...errors import InputError
+from ...limits import bound
 from . import kernels
 from .bed import BedField
 from .mesh import Mesh
@@ -70,7 +71,7 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
              watch_C: float | None = None, dwell_max_s: float | None = None,
              bed: BedField | None = None,
              snapshot_times_s: tuple[float, ...] = (), progress=None,
-             max_steps: int = 2_000_000) -> ThermalResult:
+             max_steps: int | None = None) -> ThermalResult:
     """Run the scan path over the bed from a uniform preheat; return fields and bookkeeping.
 
     bed: the heterogeneous solid-fraction field (thermal/bed.py, pbfwindow.coupling.mapping);
@@ -123,6 +124,13 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
     rate = kernels.gershgorin_rate(x, y, z, k_bound, props.rho_powder_kg_m3 * props.cp_min_J_kgK * cap, top_coeff)
     dt_stable = 0.9 * 2.0 / rate
     t_scan = path.end_time_s
+    # a step never exceeds dt_stable: the scan alone needs t_scan / dt_stable steps, refused up front
+    max_steps = int(bound("thermal_steps")) if max_steps is None else int(max_steps)
+    if not t_scan / dt_stable <= max_steps:
+        raise InputError("thermal track", f"{t_scan:.3g} s scan at a stable step of {dt_stable:.3g} s",
+                         f"needs about {t_scan / dt_stable:.3g} time steps, above the bound {max_steps} "
+                         "(a very slow scan or a very conductive material; set $PBFWINDOW_MAX_THERMAL_STEPS "
+                         "to allow more)")
     dt_min, dt = 1e-5 * t_scan, min(1e-2 * t_scan, dt_stable)
     dwell_max = dwell_max_s if dwell_max_s is not None else max(2.0 * t_scan, 2e-3)
     t_end_max = t_scan + dwell_max
@@ -172,8 +180,8 @@ def simulate(props: BedProperties, path: ScanPath, beam: Beam, mesh: Mesh, *,
         ratio = dT_tol_K / max(dTmax, 1e-12)
         dt = max(dt_min, dt * min(2.0, max(0.5, ratio)))
     else:
-        raise InputError("max_steps", max_steps, "was reached before the run finished; "
-                         "raise it or coarsen the time-step tolerance")
+        raise InputError("max_steps", max_steps, "was reached before the run finished; raise it "
+                         "($PBFWINDOW_MAX_THERMAL_STEPS) or coarsen the time-step tolerance")
 
     stored = float(np.sum((h - h0) * vx[:, None, None] * vy[None, :, None] * vz[None, None, :]))
     energy = {"delivered_J": delivered, "stored_J": stored, "top_loss_J": lost,

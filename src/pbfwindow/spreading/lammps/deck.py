@@ -59,6 +59,11 @@ def _moduli(block: dict, where: str) -> tuple[float, float, float]:
     return 2.0 * G * (1.0 + nu), G, nu
 
 
+def _comment_text(text) -> str:
+    """Text for a deck comment: printable characters only, so it can never start a command line."""
+    return "".join(ch if ch.isprintable() else "?" for ch in str(text))
+
+
 def species_names(material) -> list[str]:
     return [str(s["name"]) for s in _dem(material).get("species", [])]
 
@@ -269,7 +274,7 @@ def write_deck(state: ParticleState, material, out_dir, *, layer_thickness_m: fl
     s0 = settle_steps
     base_ids = _id_ranges(ids[state.fixed])
     L = [f"# pbfwindow LAMMPS deck ({DECK_FORMAT}) for LAMMPS {version}",
-         f"# material {getattr(material, 'key', '?')}: {state.n} spheres ({int(state.fixed.sum())} fixed base), "
+         f"# material {_comment_text(getattr(material, 'key', '?'))}: {state.n} spheres ({int(state.fixed.sum())} fixed base), "
          f"{ntypes} types (species x size bin)",
          "units si", "dimension 3", "atom_style sphere", "atom_modify map array", "boundary f p fm",
          "newton off",

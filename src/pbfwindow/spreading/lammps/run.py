@@ -71,11 +71,73 @@ class LammpsResult:
     extra: dict = field(default_factory=dict)
 
 
+#: The MPI launchers a case file may name: bare program names, looked up on PATH, followed at
+#: most by a rank-count option.  Any other launcher (or any executable) is code, not data:
+#: it must come from the command line (--launcher, --lammps) or the environment
+#: ($PBFWINDOW_MPI_LAUNCHER, $PBFWINDOW_LAMMPS), never from a case file alone.
+KNOWN_LAUNCHERS = ("mpirun", "mpiexec", "srun")
+LAUNCHER_ENV = "PBFWINDOW_MPI_LAUNCHER"
+_RANK_OPTIONS = ("-np", "-n", "--np", "--ntasks")
+_CASE_LAMMPS_KEYS = ("ranks", "launcher", "timeout_s")
+
+
+def _split(launcher, field: str) -> list[str]:
+    """A launcher string (split like a shell would, but never run by one) or list as its parts."""
+    try:
+        return shlex.split(launcher) if isinstance(launcher, str) else [str(p) for p in launcher]
+    except (ValueError, TypeError) as exc:
+        raise InputError(field, launcher, f"must be a command line such as 'mpirun -np {{ranks}}' ({exc})") from None
+
+
+def launcher_argv(launcher, ranks: int, field: str = "launcher") -> list[str]:
+    """The launcher as an argv list, {ranks} replaced by the rank count; no shell ever runs it."""
+    try:
+        return [p.format(ranks=ranks) for p in _split(launcher, field)]
+    except (ValueError, KeyError, IndexError) as exc:
+        raise InputError(field, launcher, f"may hold only the {{ranks}} placeholder ({exc})") from None
+
+
+def check_case_launcher(launcher, field: str = "spreading.lammps.launcher"):
+    """A launcher named by a case file: one of KNOWN_LAUNCHERS, at most with a rank option."""
+    parts = _split(launcher, field)
+    rest = parts[1:]
+    rank_option = (not rest
+                   or (len(rest) == 2 and rest[0] in _RANK_OPTIONS and (rest[1] == "{ranks}" or rest[1].isdigit()))
+                   or rest == ["--ntasks={ranks}"])
+    if not parts or parts[0] not in KNOWN_LAUNCHERS or not rank_option:
+        raise InputError(field, launcher,
+                         f"must be one of {list(KNOWN_LAUNCHERS)} (a bare name), at most followed by a rank "
+                         "option such as '-np {ranks}'; any other launcher is given on the command line "
+                         f"(--launcher) or in ${LAUNCHER_ENV}, never by a case file")
+    return launcher
+
+
+def check_case_lammps(section: dict, where: str = "spreading.lammps") -> dict:
+    """The [spreading.lammps] table of a case file: ranks, a known launcher, timeout_s; no program."""
+    if not isinstance(section, dict):
+        raise InputError(where, section, "must be a table")
+    if "executable" in section:
+        raise InputError(f"{where}.executable", section["executable"],
+                         "a case file cannot name a program to run: pass --lammps EXE or set $PBFWINDOW_LAMMPS")
+    for k in section:
+        if k not in _CASE_LAMMPS_KEYS:
+            raise InputError(f"{where}.{k}", section[k], f"is not a key; allowed: {list(_CASE_LAMMPS_KEYS)}")
+    r = section.get("ranks", 1)
+    if isinstance(r, bool) or not isinstance(r, int) or not 1 <= r <= 4096:
+        raise InputError(f"{where}.ranks", r, "must be an integer in [1, 4096]")
+    if section.get("launcher") is not None:
+        check_case_launcher(section["launcher"], f"{where}.launcher")
+    t = section.get("timeout_s")
+    if t is not None and (isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < float("inf")):
+        raise InputError(f"{where}.timeout_s", t, "must be a finite number > 0 (seconds)")
+    return section
+
+
 def _launcher(launcher, ranks: int, exe: str) -> list[str]:
+    if launcher is None and os.environ.get(LAUNCHER_ENV, "").strip():
+        launcher = os.environ[LAUNCHER_ENV]
     if launcher is not None:
-        parts = shlex.split(launcher.format(ranks=ranks)) if isinstance(launcher, str) else [
-            str(p).format(ranks=ranks) for p in launcher]
-        return parts
+        return launcher_argv(launcher, ranks)
     if ranks == 1:
         return []
     # the mpirun that belongs to the build: next to the executable (PyPI wheel), else PATH
