@@ -37,7 +37,7 @@ from .thermal import MESH_PRESETS, Beam, BedField, BedProperties, build_mesh, si
 from .thermal.mesh import Mesh
 from .thermal.properties import T_GRID_MAX_C
 from .thermal.solver import ThermalResult
-from .window import BedOptics, LaserWindow, window_from_melt_pools
+from .window import BedOptics, LaserWindow, NoWindow, window_from_melt_pools
 
 #: Default (P [W], v [mm/s]) points of the sweep: E_P from 0.0033 to 0.027 J/mm^2 around the PEEK window.
 DEFAULT_POINTS = [(8, 4000), (8, 3000), (12, 3000), (20, 4000), (16, 3000), (20, 3000),
@@ -287,8 +287,11 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
         files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), MELT_POOLS_CSV_COLUMNS,
                                             [[getattr(r, c) for c in MELT_POOLS_CSV_COLUMNS] for r in rows])
     # no interior point (d = 1.5 t beyond the SSR) still leaves a window and a contour: kept, flagged
-    window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
-                                    spot_diameter_mm=s.spot_diameter_mm, require_interior=False, **lim)
+    try:
+        window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
+                                        spot_diameter_mm=s.spot_diameter_mm, require_interior=False, **lim)
+    except InputError as exc:   # the sweep ran: its melt pools give no window
+        raise NoWindow(exc.field, exc.value, exc.allowed, exc.hint) from None
     optics = BedOptics(attenuation_per_m=material.optics.attenuation_per_m,
                        absorptivity=material.optics.absorptivity,
                        porosity=BedProperties.from_material(material, s.porosity).porosity)

@@ -573,6 +573,10 @@ def risk_window(rows, window: LaserWindow, *, max_lack_of_fusion: float = RISK_M
                       interior_inside=inside(window.interior.energy_density_J_mm2))
 
 
+class NoWindow(InputError):
+    """The melt pools of a finished sweep give no laser window (e.g. none in the stable region)."""
+
+
 def window_from_melt_pools(rows, *, layer_thickness_mm: float, material="peek",
                            spot_diameter_mm: float = SPOT_DIAMETER_MM, **limits) -> LaserWindow:
     """fit_melt_pools + derive_window, with the SSR from the material and the swept

@@ -21,7 +21,7 @@ from ..io import inside, read_json, write_csv
 from ..io import out_dir as make_out_dir
 from ..materials import load_material
 from ..particles import ParticleState
-from ..sweep import PointFailed, run_points
+from ..sweep import PointFailed, PointsFailed, check_workers, run_points
 from . import dem
 from .dem import SpreadCase
 from .dem.engine import BlowUpError
@@ -48,6 +48,8 @@ STUDY_BED = {"bed_length_m": 1.2e-3, "bed_width_m": 0.3e-3, "settle_time_s": 0.5
 STUDY_FIBRE_COARSE_GRAIN = 3.0
 #: bumped when the layer metrics change: stored rows are re-analysed, DEM is not rerun
 LAYER_ANALYSIS_VERSION = 2
+#: seeds per point of a study
+MAX_SEEDS = 100
 #: a run that blows up is retried this many times, each at half the time step
 BLOWUP_RETRIES = 2
 
@@ -174,6 +176,21 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     and, for blends, the fibre coarse-graining.
     """
     mat = load_material(material)
+    tasks = []
+    for c in study_cases(material, points, seeds, case):
+        u, t, seed = c["speed_m_s"], c["layer_thickness_m"] * 1e3, c["seed"]
+        task = {"case": c, "run_dir": str(inside(root, f"runs/{mat.key}_u{u:g}_t{t:g}_s{seed}")), "threads": 1}
+        if engine == "lammps":   # part of the point's hash: the engines' layers are stored apart
+            task.update(engine="lammps", lammps=dict(lammps or {}))
+        tasks.append(task)
+    return tasks
+
+
+def study_cases(material: str, points, seeds: int, case: dict | None) -> list[dict]:
+    """The SpreadCase (plain dict) of every point and seed, each validated and its cost (time
+    steps) bounded before any run starts.  The user's case fields win; the study fills in its bed
+    (STUDY_BED), a dosed pile and, for blends, the fibre coarse-graining."""
+    mat = load_material(material)
     base = dict(case or {})
     base.pop("seed", None)
     for k, v in STUDY_BED.items():
@@ -183,16 +200,41 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     if not {"particles", "powder_mass_kg", "dose_factor"} & set(base):
         base["dose_factor"] = DEFAULT_DOSE_FACTOR
     material = str(material)
-    tasks = []
+    cases = []
     for u, t in points:
         for s in range(int(seeds)):
             c = dict(base, material=material, speed_m_s=float(u), layer_thickness_m=float(t) * 1e-3, seed=int(s))
-            SpreadCase.build(**c)  # validate every point before any run starts
-            task = {"case": c, "run_dir": str(inside(root, f"runs/{mat.key}_u{u:g}_t{t:g}_s{s}")), "threads": 1}
-            if engine == "lammps":   # part of the point's hash: the engines' layers are stored apart
-                task.update(engine="lammps", lammps=dict(lammps or {}))
-            tasks.append(task)
-    return tasks
+            try:
+                dem.check_cost(SpreadCase.build(**c))
+            except InputError as exc:
+                raise InputError(f"spreading run u = {u:g} m/s, t = {t:g} mm: {exc.field}", exc.value,
+                                 exc.allowed) from None
+            cases.append(c)
+    return cases
+
+
+def check_spreading_study(material: str, *, design: str, seeds: int, speeds_m_s, thicknesses_mm,
+                          case: dict | None, criteria: dict | None, choose_speed_m_s, engine: str,
+                          lammps: dict | None, workers: int | None) -> list[tuple[float, float]]:
+    """Everything the spreading study needs, checked before its first run: the material, the
+    engine (and LAMMPS), the seeds, the workers, the design, every run's case and cost, the
+    criteria and the speed to choose at.  Returns the design points."""
+    load_material(material)
+    if engine not in ("builtin", "lammps"):
+        raise InputError("--engine", engine, "must be builtin or lammps")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+        raise InputError("--seeds", seeds, f"must be an integer in [1, {MAX_SEEDS}]")
+    check_workers(workers)
+    points = design_points(design, speeds_m_s, thicknesses_mm)
+    make_criteria(criteria)
+    if choose_speed_m_s is not None:
+        speeds = sorted({u for u, _ in points})
+        if not any(abs(float(choose_speed_m_s) - u) <= 1e-9 for u in speeds):
+            raise InputError("choose_speed_m_s", choose_speed_m_s, f"must be one of the design's speeds {speeds}")
+    study_cases(material, points, seeds, case)
+    if engine == "lammps":
+        find_lammps((lammps or {}).get("executable"))   # a clear message before any point starts
+    return points
 
 
 class SpreadingStudyRun(BaseModel):
@@ -219,31 +261,28 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
     engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
     timeout_s); the built-in factory still makes and settles each pile.
     """
+    points = check_spreading_study(material, design=design, seeds=seeds, speeds_m_s=speeds_m_s,
+                                   thicknesses_mm=thicknesses_mm, case=case, criteria=criteria,
+                                   choose_speed_m_s=choose_speed_m_s, engine=engine, lammps=lammps,
+                                   workers=workers)
     mat = load_material(material)
-    if engine not in ("builtin", "lammps"):
-        raise InputError("--engine", engine, "must be builtin or lammps")
-    if engine == "lammps":
-        find_lammps((lammps or {}).get("executable"))   # a clear message before any point starts
-    if int(seeds) < 1:
-        raise InputError("--seeds", seeds, "must be >= 1")
     root = make_out_dir(out_dir)
-    tasks = study_tasks(material, design_points(design, speeds_m_s, thicknesses_mm), seeds, case, root,
-                        engine=engine, lammps=lammps)
+    tasks = study_tasks(material, points, seeds, case, root, engine=engine, lammps=lammps)
     t0 = time.perf_counter()
     out = run_points(spread_and_analyze, tasks, inside(root, "points"), scheduler=scheduler,
                      workers=workers, progress=progress, desc=f"spreading {mat.key}")
     rows = [current_row(r) for r in out.results if r is not None]
     failed = [{"case": t["case"], "error": e} for t, e in out.failed]
-    files = {}
-    if rows:
-        files["spreading_csv"] = str(write_csv(inside(root, "spreading.csv"), ROW_COLUMNS,
-                                               [[r[c] for c in ROW_COLUMNS] for r in rows]))
-        from .plots import write_window_report   # matplotlib: imported when the plots are drawn
-        files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
-                                         material_models={mat.key: mat}))
-        window = SpreadingWindow.model_validate(read_json(files["json"]))
-    else:
-        window = SpreadingWindow(material=mat.key, criteria=make_criteria(criteria),
-                                 reason="every spreading run failed")
+    if not rows:
+        t, err = out.failed[0]
+        raise PointsFailed("spreading study", f"{len(out.failed)} of {len(tasks)} runs",
+                           f"every run failed; the first (u = {t['case']['speed_m_s']:g} m/s, "
+                           f"t = {t['case']['layer_thickness_m'] * 1e3:g} mm, seed {t['case']['seed']}): {err}")
+    files = {"spreading_csv": str(write_csv(inside(root, "spreading.csv"), ROW_COLUMNS,
+                                           [[r[c] for c in ROW_COLUMNS] for r in rows]))}
+    from .plots import write_window_report   # matplotlib: imported when the plots are drawn
+    files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
+                                     material_models={mat.key: mat}))
+    window = SpreadingWindow.model_validate(read_json(files["json"]))
     return SpreadingStudyRun(rows=rows, window=window, failed=failed, files=files,
                              wall_s=time.perf_counter() - t0, reused=out.reused)

@@ -15,56 +15,91 @@ from pathlib import Path
 from typing import Literal, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
 from .. import __version__
 from ..coupling.mapping import sinter_on_layer
 from ..errors import InputError, from_validation
 from ..io import inside, read_csv, read_json, read_toml, write_json
 from ..io import out_dir as make_out_dir
-from ..materials import load_material
-from ..sintering.calibration import apply_calibration
-from ..sintering.laser import DEFAULT_MACHINE
-from ..sintering.track import SinteringSettings, run_sinter
-from ..spreading.study import run_spreading_study
+from ..materials import Material, load_material
 from ..schema import FINITE_INPUT, Number
-from ..spreading.window import SpreadingWindow
+from ..sintering.calibration import apply_calibration
+from ..sintering.laser import DEFAULT_MACHINE, MachineLimits
+from ..sintering.track import SinteringSettings, check_points, check_sweep, parse_mesh, run_sinter
+from ..sintering.window import NoWindow
+from ..spreading.lammps.run import check_case_lammps
+from ..spreading.study import MAX_SEEDS, check_spreading_study, run_spreading_study
+from ..spreading.window import SpreadingWindow, make_criteria
 from .report import write_report
 
 
 class SpreadingSection(BaseModel):
     model_config = FINITE_INPUT
     design: Literal["speed", "thickness", "both", "grid"] = "both"
-    seeds: int = Field(3, ge=1, le=100)
-    speeds_m_s: Optional[list[float]] = None
-    thicknesses_mm: Optional[list[float]] = None
-    choose_speed_m_s: Optional[float] = None
+    seeds: int = Field(3, ge=1, le=MAX_SEEDS)
+    speeds_m_s: Optional[list[Number(gt=0)]] = None
+    thicknesses_mm: Optional[list[Number(gt=0)]] = None
+    choose_speed_m_s: Number(gt=0, optional=True) = None
     case: dict = Field(default_factory=dict)       # SpreadCase fields (bed, particles, ...)
     engine: Literal["builtin", "lammps"] = "builtin"
-    lammps: dict = Field(default_factory=dict)     # ranks, launcher, executable, timeout_s
+    lammps: dict = Field(default_factory=dict)     # ranks, launcher (a known MPI launcher), timeout_s
     criteria: dict = Field(default_factory=dict)   # spreading_window.WindowCriteria fields
+
+    @field_validator("lammps")
+    @classmethod
+    def _no_program(cls, v):   # a case file is data: it never names a program to run
+        return check_case_lammps(v, "spreading.lammps")
+
+    @field_validator("criteria")
+    @classmethod
+    def _criteria(cls, v):
+        make_criteria(v)
+        return v
 
 
 class SinteringSection(BaseModel):
     model_config = FINITE_INPUT
-    points: Optional[list[tuple[float, float]]] = None   # (power_W, speed_mm_s)
+    points: Optional[list[tuple[Number(gt=0), Number(gt=0)]]] = None   # (power_W, speed_mm_s)
     mesh: str = "reference"
     porosity: Literal["measured", "tap", "both"] = "measured"
     calibration: Optional[str] = None
-    fallback_layer_thickness_mm: float = Field(0.13, gt=0)
-    haz_outer_C: Optional[float] = None
+    fallback_layer_thickness_mm: Number(ge=0.01, le=2.0) = 0.13
+    haz_outer_C: Number(optional=True) = None
     # also run the sweep on the spread layers themselves, mapped onto the thermal mesh:
     # the optimal layer and a poor one, windows side by side with the homogeneous bed
     heterogeneous: bool = False
-    poor_layer: Optional[tuple[float, float]] = None  # (speed_m_s, thickness_mm); None: fastest, thinnest
-    smoothing_mm: Optional[float] = Field(None, gt=0)  # mapping smoothing length; None: the layer's D50
+    poor_layer: Optional[tuple[Number(gt=0), Number(gt=0)]] = None  # (speed_m_s, thickness_mm); None: fastest, thinnest
+    smoothing_mm: Number(gt=0, optional=True) = None  # mapping smoothing length; None: the layer's D50
+
+    @field_validator("points")
+    @classmethod
+    def _points(cls, v):
+        return None if v is None else check_points(v, "sintering.points")
+
+    @field_validator("mesh")
+    @classmethod
+    def _mesh(cls, v):
+        try:
+            parse_mesh(v)
+        except InputError as exc:
+            raise InputError("sintering.mesh", v, exc.allowed) from None
+        return v
 
 
 class MachineSection(BaseModel):
     model_config = FINITE_INPUT
-    power_max_W: float = Field(DEFAULT_MACHINE.power_max_W, gt=0)
-    speed_min_mm_s: float = Field(DEFAULT_MACHINE.speed_min_mm_s, gt=0)
-    speed_max_mm_s: float = Field(DEFAULT_MACHINE.speed_max_mm_s, gt=0)
+    power_max_W: Number(gt=0) = DEFAULT_MACHINE.power_max_W
+    speed_min_mm_s: Number(gt=0) = DEFAULT_MACHINE.speed_min_mm_s
+    speed_max_mm_s: Number(gt=0) = DEFAULT_MACHINE.speed_max_mm_s
+
+    @model_validator(mode="after")
+    def _limits(self):
+        try:   # min below max
+            MachineLimits(power_min_W=DEFAULT_MACHINE.power_min_W, **self.model_dump())
+        except InputError as exc:
+            raise InputError(f"machine.{exc.field}", exc.value, exc.allowed) from None
+        return self
 
 
 class StudyCase(BaseModel):
@@ -79,11 +114,41 @@ class StudyCase(BaseModel):
         try:
             return cls.model_validate(data)
         except ValidationError as exc:
-            raise from_validation(exc, "study case ") from None
+            err = from_validation(exc, "study case ")
+            if not err.field.startswith("study case"):   # raised by a section's check: name the case
+                err = InputError(f"study case {err.field}", err.value, err.allowed, err.hint)
+            raise err from None
 
     @classmethod
     def from_toml(cls, path) -> "StudyCase":
         return cls.build(read_toml(path, "CASE.toml"))
+
+
+def check_study(case: StudyCase, workers: int | None = None) -> Material:
+    """The whole case checked before the first run starts, every file it names included: the
+    material, the spreading study (each run's case and cost, criteria, the speed to choose at),
+    the calibration file, the poor layer, and the sintering sweep at every thickness stage 2 may
+    run at (the design's and the fallback: mesh, points, optics, HAZ threshold).
+    Returns the material stage 2 uses (with the calibration's optics)."""
+    sp, si = case.spreading, case.sintering
+    points = check_spreading_study(case.material, design=sp.design, seeds=sp.seeds, speeds_m_s=sp.speeds_m_s,
+                                   thicknesses_mm=sp.thicknesses_mm, case=sp.case, criteria=sp.criteria,
+                                   choose_speed_m_s=sp.choose_speed_m_s, engine=sp.engine, lammps=sp.lammps,
+                                   workers=workers)
+    mat = load_material(case.material)
+    if si.calibration:
+        mat = apply_calibration(mat, read_json(si.calibration, "sintering.calibration"), "sintering.calibration")
+    if si.poor_layer is not None and not any(abs(si.poor_layer[0] - u) < 1e-9 and abs(si.poor_layer[1] - t) < 1e-9
+                                             for u, t in points):
+        raise InputError("sintering.poor_layer", list(si.poor_layer),
+                         f"must be a (speed_m_s, thickness_mm) point of the spreading design {points}")
+    for t in sorted({t for _, t in points} | {si.fallback_layer_thickness_mm}):
+        s = SinteringSettings(layer_thickness_m=t * 1e-3, mesh=si.mesh, haz_outer_C=si.haz_outer_C)
+        try:
+            check_sweep(mat, si.points, s)
+        except InputError as exc:
+            raise InputError(f"sintering (t = {t:g} mm) {exc.field}", exc.value, exc.allowed, exc.hint) from None
+    return mat
 
 
 def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "local",
@@ -93,8 +158,8 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
     Returns the study document (study.json): plain data, the stages' records as their
     model_dump (the spreading window, the laser windows, the melt-pool rows)."""
     t0 = time.perf_counter()
+    mat = check_study(case, workers)   # the whole case, before anything is written or run
     root = make_out_dir(out_dir)
-    mat = load_material(case.material)
     sp = case.spreading
     stage1 = run_spreading_study(case.material, design=sp.design, seeds=sp.seeds, speeds_m_s=sp.speeds_m_s,
                                  thicknesses_mm=sp.thicknesses_mm, case=sp.case, criteria=sp.criteria,
@@ -110,8 +175,6 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
         notes.append(f"No acceptable layer: {win1.reason}. The sintering stage ran at the fallback "
                      f"thickness {t_opt} mm with the tap-density porosity.")
         pf = None
-    if case.sintering.calibration:
-        mat = apply_calibration(mat, read_json(case.sintering.calibration, "sintering.calibration"))
     variants = []
     if pf is not None and case.sintering.porosity in ("measured", "both"):
         variants.append(("measured", 1.0 - float(pf)))
@@ -199,7 +262,7 @@ def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_s
             res = sinter_on_layer(mat, layer_state, smoothing_m=smoothing_m, **run)
         return {"window": res.window.model_dump(), "rows": [r.model_dump() for r in res.rows],
                 "wall_s": res.wall_s, "files": {k: str(v) for k, v in res.files.items()}}
-    except InputError as exc:   # no window on this bed: keep its melt pools, say why
+    except NoWindow as exc:   # no window on this bed: keep its melt pools, say why
         csv = Path(out_dir) / "melt_pools.csv"
         return {"error": str(exc), "rows": read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []}
 

@@ -155,6 +155,21 @@ def phase_steps(case: SpreadCase, dt: float) -> tuple[int, int, int]:
     return int(round(n[0])), max(1, int(round(n[1]))), int(round(n[2]))
 
 
+def check_cost(case: SpreadCase) -> SpreadCase:
+    """Refuse a case whose run would exceed the dem_steps bound, before any particle is made.
+
+    The time step is bounded from below by the Rayleigh time of the smallest sphere the
+    powder's size distributions allow (the run itself uses the smallest one it drew)."""
+    dem = load_dem(case.material, case.shear_modulus_Pa)
+    psds = _species_psds(case, dem)
+    radii = [0.5 * (s.fibre_diameter_um * 1e-6 * case.fibre_coarse_grain if s.shape == "fibre" else p.d_min_m)
+             for s, p in zip(dem.species, psds)]
+    rho_min = min(s.density_kg_m3 for s in dem.species)
+    dt_r = rayleigh_time_step(min(radii), rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
+    phase_steps(case, case.time_step_s if case.time_step_s is not None else case.time_step_safety * dt_r)
+    return case
+
+
 @dataclass
 class Setup:
     case: SpreadCase
