@@ -7,12 +7,16 @@ place, so an interrupted run never leaves a half-written CSV/JSON/PNG behind.
 from __future__ import annotations
 
 import csv
+import fnmatch
 import hashlib
 import io as _io
 import json
+import math
 import os
+import shutil
 import tempfile
 import tomllib
+import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
@@ -21,15 +25,90 @@ import numpy as np
 from pydantic import BaseModel
 
 from .errors import InputError
+from .limits import check as check_bound
 
 
 def out_dir(path: str | os.PathLike) -> Path:
-    """Create (if needed) and return the output folder."""
+    """Create (if needed) and return the output folder; it must be a folder we can write in."""
     p = Path(path).expanduser().resolve()
     if p.exists() and not p.is_dir():
         raise InputError("--out", str(path), "must be a folder, not a file")
-    p.mkdir(parents=True, exist_ok=True)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=p).close()
+    except OSError as exc:
+        raise InputError("--out", str(path), f"must be a folder that can be created and written "
+                                            f"({exc.strerror or exc})") from None
     return p
+
+
+#: The file by which a run owns its output folder: the case hash of what ran there.
+RUN_MARKER = ".pbfwindow-run.json"
+
+
+def case_hash(data) -> str:
+    """A hash (16 hex digits) of a case as plain data (records by their model_dump)."""
+    return hashlib.sha256(json.dumps(_jsonable(data), sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def claim_out_dir(path, chash: str, *, overwrite: bool = False, results: Sequence[str] = (),
+                  keep: Sequence[str] = (), command: str = "") -> tuple[Path, bool]:
+    """The output folder of a run of the case with hash `chash`: (folder, same case).
+
+    A run owns its folder: a folder that holds this case (its RUN_MARKER says so) is taken
+    as it is, to resume; a folder that holds another case (or, without a marker, any of
+    `results`) is refused, unless `overwrite`: then it is cleared first (all of a marked
+    folder but the `keep` paths, e.g. a point store keyed by content, "*/points" patterns
+    allowed; only the `results` of an unmarked one), so stale results never stand beside new
+    ones.  The marker is written before the run starts.
+    """
+    root = out_dir(path)
+    marker = root / RUN_MARKER
+    old = _read_marker(marker)
+    if old is not None and old.get("case_hash") == chash:
+        return root, True
+    found = sorted({q for n in results for q in root.glob(n)})
+    if old is not None or found:
+        if not overwrite:
+            held = (f"the results of another case ({old.get('case_hash')})" if old is not None
+                    else f"earlier results {[q.name for q in found]}")
+            raise InputError("--out", str(path), f"holds {held}: resume only the same case there, use "
+                                                 "--overwrite to replace them, or choose another folder")
+        if old is not None:
+            _clear(root, keep)
+        for q in found:
+            _remove(q)
+    write_json(marker, {"case_hash": chash, "command": command})
+    return root, False
+
+
+def _read_marker(marker: Path) -> dict | None:
+    if not marker.exists():
+        return None
+    try:
+        d = json.loads(marker.read_text(encoding="utf-8"))
+        return d if isinstance(d, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _clear(folder: Path, keep: Sequence[str]) -> None:
+    """Remove everything in folder but the `keep` paths (fnmatch patterns, "a/b" descends)."""
+    for entry in folder.iterdir():
+        mine = [k.split("/", 1) for k in keep if fnmatch.fnmatch(entry.name, k.split("/", 1)[0])]
+        if any(len(k) == 1 for k in mine):
+            continue
+        if mine and entry.is_dir() and not entry.is_symlink():
+            _clear(entry, [k[1] for k in mine])
+        else:
+            _remove(entry)
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p)
+    else:
+        p.unlink(missing_ok=True)
 
 
 def inside(root: str | os.PathLike, name: str) -> Path:
@@ -188,10 +267,46 @@ def save_npz(path, **arrays) -> Path:
     return Path(path)
 
 
-def load_npz(path, what: str = "state file") -> dict:
+def npz_headers(path, what: str = "state file") -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """{name: (shape, dtype)} of every array of an npz, read from each member's .npy header
+    alone (nothing is decompressed beyond it); refuses members that are not arrays, arrays of
+    Python objects (pickles) and a total size beyond the npz_bytes bound (pbfwindow.limits)."""
     p = existing_file(path, what)
+    heads, declared = {}, 0
     try:
-        with np.load(p, allow_pickle=False) as z:
+        with zipfile.ZipFile(p) as zf:
+            for info in zf.infolist():
+                if not info.filename.endswith(".npy"):
+                    raise InputError(what, str(path), f"holds {info.filename!r}, which is not an array")
+                declared += info.file_size
+                with zf.open(info) as fh:
+                    heads[info.filename[:-4]] = _npy_header(fh)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError) as exc:
+        raise InputError(what, str(path), f"is not a readable npz file ({exc})") from None
+    for name, (shape, dtype) in heads.items():
+        if dtype.hasobject:
+            raise InputError(what, str(path), f"array {name!r} holds Python objects; pickles are refused")
+    nbytes = sum(math.prod(shape) * dtype.itemsize for shape, dtype in heads.values())
+    check_bound("npz_bytes", max(nbytes, declared), what, str(path), "uncompressed arrays")
+    return heads
+
+
+def _npy_header(fh) -> tuple[tuple[int, ...], np.dtype]:
+    version = np.lib.format.read_magic(fh)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+    elif version == (2, 0):
+        shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+    else:
+        raise ValueError(f"unsupported .npy format version {version}")
+    return tuple(int(n) for n in shape), np.dtype(dtype)
+
+
+def load_npz(path, what: str = "state file") -> dict:
+    """The arrays of an npz, its headers checked first (npz_headers); never unpickles."""
+    npz_headers(path, what)
+    try:
+        with np.load(Path(path), allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except Exception as exc:  # corrupt zip, pickled content, ...
         raise InputError(what, str(path), f"is not a readable npz file ({exc})") from None

@@ -16,9 +16,19 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .io import load_npz, save_npz
+from .io import load_npz, npz_headers, save_npz
 
 STATE_FORMAT = "pbfwindow-particles-1"
+STATE_WHAT = "particle state file"
+#: the arrays of a state file: shape (n: spheres, s: species, m: meta entries) and dtype kinds
+STATE_ARRAYS = {
+    "format": ((), "U"), "position_m": (("n", 3), "f"), "radius_m": (("n",), "f"),
+    "density_kg_m3": (("n",), "f"), "velocity_m_s": (("n", 3), "f"), "clump_id": (("n",), "iu"),
+    "species": (("n",), "iu"), "species_names": (("s",), "U"), "fixed": (("n",), "b"),
+    "box_m": ((4,), "f"), "substrate_z_m": ((), "f"), "base_top_m": ((), "f"),
+    "layer_thickness_m": ((), "f"), "time_s": ((), "f"), "complete": ((), "b"),
+    "meta_keys": (("m",), "U"), "meta_values": (("m",), "U"),
+}
 
 
 @dataclass
@@ -82,7 +92,8 @@ class ParticleState:
 
     @classmethod
     def load(cls, path, require_complete: bool = True) -> "ParticleState":
-        z = load_npz(path, "particle state file")
+        _check_headers(npz_headers(path, STATE_WHAT), path)   # shapes and dtypes before any array is read
+        z = load_npz(path, STATE_WHAT)
         if str(z.get("format", "")) != STATE_FORMAT:
             raise InputError("particle state file", str(path),
                              f"is not a {STATE_FORMAT} file (format={z.get('format')!r})")
@@ -100,7 +111,48 @@ class ParticleState:
             )
         except KeyError as exc:
             raise InputError("particle state file", str(path), f"lacks array {exc}") from None
+        _check_values(st, path)
         if require_complete and not st.complete:
             raise InputError("particle state file", str(path),
                              "is a partial state (checkpoint or unfinished run), not a finished layer")
         return st
+
+
+def _check_headers(heads: dict, path) -> None:
+    """Every array of STATE_ARRAYS present with its shape (sizes consistent) and dtype kind."""
+    if "format" in heads and heads["format"][1].kind != "U":
+        raise InputError(STATE_WHAT, str(path), "has a 'format' that is not text")
+    sizes: dict[str, int] = {}
+    for name, (dims, kinds) in STATE_ARRAYS.items():
+        if name not in heads:
+            if name == "format":
+                continue   # reported as "not a pbfwindow-particles-1 file" once loaded
+            raise InputError(STATE_WHAT, str(path), f"lacks array {name!r}")
+        shape, dtype = heads[name]
+        ok = len(shape) == len(dims) and dtype.kind in kinds
+        for d, n in zip(dims, shape) if ok else ():
+            ok = ok and (n == d if isinstance(d, int) else sizes.setdefault(d, n) == n)
+        if not ok:
+            want = "(" + ", ".join(str(d) for d in dims) + ")"
+            raise InputError(f"{STATE_WHAT} array {name}", f"shape {shape}, dtype {dtype}",
+                             f"must have shape {want} (n = spheres) and dtype kind {' or '.join(kinds)}")
+
+
+def _check_values(st: ParticleState, path) -> None:
+    """A box with x0 < x1, y0 < y1 (finite), densities > 0, species indices within species_names."""
+    x0, x1, y0, y1 = st.box_m
+    if not (np.isfinite(st.box_m).all() and x0 < x1 and y0 < y1):
+        raise InputError(f"{STATE_WHAT} box_m", list(st.box_m), "must be finite with x0 < x1 and y0 < y1")
+    if not np.all(np.isfinite(st.density_kg_m3) & (st.density_kg_m3 > 0)):
+        raise InputError(f"{STATE_WHAT} density_kg_m3", str(path), "must be finite and > 0 for every sphere")
+    if not np.all(np.isfinite(st.velocity_m_s)):
+        raise InputError(f"{STATE_WHAT} velocity_m_s", str(path), "must be finite")
+    bad = (st.species < 0) | (st.species >= len(st.species_names))
+    if bad.any():
+        raise InputError(f"{STATE_WHAT} species", int(st.species[bad][0]),
+                         f"must index species_names {list(st.species_names)} (0 .. {len(st.species_names) - 1})")
+    if np.any(st.clump_id < -1):
+        raise InputError(f"{STATE_WHAT} clump_id", int(st.clump_id.min()), "must be -1 (free) or a clump index >= 0")
+    for name in ("substrate_z_m", "base_top_m", "layer_thickness_m", "time_s"):
+        if not np.isfinite(getattr(st, name)):
+            raise InputError(f"{STATE_WHAT} {name}", getattr(st, name), "must be finite")

@@ -23,13 +23,13 @@ from typing import Annotated, Callable, Protocol
 from pydantic import BaseModel, BeforeValidator, Field
 
 from ..errors import InputError, require_positive
-from ..io import inside, read_csv, write_csv, write_json
+from ..io import case_hash, claim_out_dir, inside, read_csv, write_csv, write_json
 from ..io import out_dir as make_out_dir
 from ..materials import Material, load_material
 from ..schema import Number, Record
 from ..sweep import PointsFailed, run_points
 from . import laser
-from .laser import DEFAULT_MACHINE, energy_density_J_mm2
+from .laser import DEFAULT_MACHINE, MachineLimits, energy_density_J_mm2
 from .mechanics.elastic import ElasticProperties
 from .mechanics.history import MechanicsSettings, mechanics_from_thermal
 from .melt_pool import MELT_POOLS_CSV_COLUMNS, MeltPool, MeltPoolRow, melt_pool_metrics, melt_pool_row, melt_pool_rows
@@ -259,10 +259,14 @@ class SinteringRun(BaseModel):
     wall_s: float
 
 
+#: what a sintering run writes in its folder besides its point store
+SINTER_RESULTS = ("melt_pools.csv", "window.json", "window.png", "fits.png", "sinter.json", "vtu", "mechanics")
+
+
 def run_sinter(material: Material | str = "peek", *, points=None, settings: SinteringSettings | None = None,
                out_dir=None, machine: dict | None = None, scheduler: str | None = None,
                vtu: bool = False, progress: bool = True, plots: bool = True,
-               mechanics: bool = False, bed: BedBuilder | None = None) -> SinteringRun:
+               mechanics: bool = False, bed: BedBuilder | None = None, overwrite: bool = False) -> SinteringRun:
     """The sintering stage end to end: sweep -> melt_pools.csv -> window.json + plots.
 
     machine: limits that replace DEFAULT_MACHINE's (power_min_W, power_max_W,
@@ -272,15 +276,24 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     bed: a BedBuilder (e.g. a spread layer mapped onto each track's mesh): the sweep and
     the window on that bed; settings.layer_thickness_m should be the bed's layer
     thickness (pbfwindow.coupling.mapping.sinter_on_layer sees to it).
-    Finished tracks are kept in out_dir/points/ so a rerun resumes.
+    Finished tracks are kept in out_dir/points/ so a rerun resumes.  out_dir belongs to one
+    case (io.claim_out_dir): another case's results are refused unless `overwrite`, which
+    clears them (the point store, keyed by each track's inputs, stays).
     """
     t0 = time.perf_counter()
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinteringSettings()
     lim = dict(DEFAULT_MACHINE.model_dump(), **(machine or {}))
-    root = make_out_dir(out_dir) if out_dir is not None else None
+    MachineLimits(**lim)
+    pts = check_sweep(material, points, s)   # before the folder is touched
+    root = None
+    if out_dir is not None:
+        chash = case_hash({"material": material, "settings": s, "points": pts, "machine": lim, "vtu": vtu,
+                           "mechanics": mechanics, "bed": bed.key if bed is not None else None})
+        root, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SINTER_RESULTS, keep=("points",),
+                                command="sinter")
     vtu_dir = inside(root, "vtu") if (vtu and root is not None) else None
-    rows = sinter_sweep(material, points, s, store_dir=inside(root, "points") if root else None,
+    rows = sinter_sweep(material, pts, s, store_dir=inside(root, "points") if root else None,
                         scheduler=scheduler, progress=progress, vtu_dir=vtu_dir, bed=bed)
     files = {}  # the melt pools are kept even when no window can be derived from them
     if root is not None:

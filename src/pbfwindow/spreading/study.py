@@ -17,8 +17,7 @@ import numba
 from pydantic import BaseModel
 
 from ..errors import InputError, require_range
-from ..io import inside, read_json, write_csv
-from ..io import out_dir as make_out_dir
+from ..io import case_hash, claim_out_dir, inside, read_json, write_csv
 from ..materials import load_material
 from ..particles import ParticleState
 from ..sweep import PointFailed, PointsFailed, check_workers, run_points
@@ -52,6 +51,9 @@ LAYER_ANALYSIS_VERSION = 2
 MAX_SEEDS = 100
 #: a run that blows up is retried this many times, each at half the time step
 BLOWUP_RETRIES = 2
+
+#: what a spreading study writes in its folder besides its point store and runs
+STUDY_RESULTS = ("spreading.csv", "spreading_window.json", "spreading_*.png")
 
 ROW_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
                "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
@@ -107,7 +109,7 @@ def spread_and_analyze(task: dict) -> dict:
         case = SpreadCase.build(**c)
         run_dir = task["run_dir"] if attempt == 0 else f"{task['run_dir']}_dt{2 ** attempt}"
         try:
-            res = dem.spread(case, run_dir, resume=True, progress=False)
+            res = dem.spread(case, run_dir, resume=True, overwrite=True, progress=False)
             break
         except BlowUpError as exc:
             errors.append(f"safety {case.time_step_safety:g}: {exc}")
@@ -123,7 +125,7 @@ def _spread_lammps(task: dict):
     lmp = dict(task.get("lammps") or {})
     try:
         res = spread_lammps(case, task["run_dir"], ranks=int(lmp.get("ranks", 1)), launcher=lmp.get("launcher"),
-                            executable=lmp.get("executable"), timeout_s=lmp.get("timeout_s"))
+                            executable=lmp.get("executable"), timeout_s=lmp.get("timeout_s"), overwrite=True)
     except LammpsRunError as exc:   # a failed or killed run: reported, the other points go on
         raise PointFailed(f"LAMMPS, u = {case.speed_m_s} m/s, t = {case.layer_thickness_m * 1e3:g} mm, "
                           f"seed {case.seed}: {exc}") from None
@@ -255,18 +257,23 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
                         criteria: dict | None = None, choose_speed_m_s: float | None = None,
                         out_dir="spreading-out", scheduler: str | None = "local",
                         workers: int | None = None, progress: bool = True, engine: str = "builtin",
-                        lammps: dict | None = None) -> SpreadingStudyRun:
+                        lammps: dict | None = None, overwrite: bool = False) -> SpreadingStudyRun:
     """Run the study and write spreading.csv, the plots and spreading_window.json.
 
     engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
-    timeout_s); the built-in factory still makes and settles each pile.
+    timeout_s); the built-in factory still makes and settles each pile.  out_dir belongs to
+    one study (io.claim_out_dir): another study's results are refused unless `overwrite`,
+    which clears them (the point store and the runs, each keyed by its case, stay).
     """
     points = check_spreading_study(material, design=design, seeds=seeds, speeds_m_s=speeds_m_s,
                                    thicknesses_mm=thicknesses_mm, case=case, criteria=criteria,
                                    choose_speed_m_s=choose_speed_m_s, engine=engine, lammps=lammps,
                                    workers=workers)
     mat = load_material(material)
-    root = make_out_dir(out_dir)
+    chash = case_hash({"cases": study_cases(material, points, seeds, case), "criteria": criteria,
+                       "choose_speed_m_s": choose_speed_m_s, "engine": engine, "lammps": lammps})
+    root, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=STUDY_RESULTS, keep=("points", "runs"),
+                            command="spreading-study")
     tasks = study_tasks(material, points, seeds, case, root, engine=engine, lammps=lammps)
     t0 = time.perf_counter()
     out = run_points(spread_and_analyze, tasks, inside(root, "points"), scheduler=scheduler,

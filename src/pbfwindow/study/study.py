@@ -20,8 +20,7 @@ from pydantic import BaseModel, Field, ValidationError, field_validator, model_v
 from .. import __version__
 from ..coupling.mapping import sinter_on_layer
 from ..errors import InputError, from_validation
-from ..io import inside, read_csv, read_json, read_toml, write_json
-from ..io import out_dir as make_out_dir
+from ..io import case_hash, claim_out_dir, inside, read_csv, read_json, read_toml, write_json
 from ..materials import Material, load_material
 from ..schema import FINITE_INPUT, Number
 from ..sintering.calibration import apply_calibration
@@ -151,21 +150,30 @@ def check_study(case: StudyCase, workers: int | None = None) -> Material:
     return mat
 
 
+#: what a study writes in its folder; on --overwrite the stores of its stages stay
+STUDY_RESULTS = ("study.json", "report.html", "spreading", "sintering_*")
+STUDY_KEEP = ("spreading/points", "spreading/runs", "sintering_*/points")
+
+
 def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "local",
-              workers: int | None = None, progress: bool = True) -> dict:
+              workers: int | None = None, progress: bool = True, overwrite: bool = False) -> dict:
     """Run both stages and write study.json + report.html into out_dir.
 
+    The whole case is checked first (check_study).  out_dir belongs to one case
+    (io.claim_out_dir): another case's folder is refused unless `overwrite`, which clears it
+    but for the stages' stores (finished DEM runs and tracks, each keyed by its inputs).
     Returns the study document (study.json): plain data, the stages' records as their
     model_dump (the spreading window, the laser windows, the melt-pool rows)."""
     t0 = time.perf_counter()
     mat = check_study(case, workers)   # the whole case, before anything is written or run
-    root = make_out_dir(out_dir)
+    root, _ = claim_out_dir(out_dir, case_hash(case), overwrite=overwrite, results=STUDY_RESULTS,
+                            keep=STUDY_KEEP, command="study")
     sp = case.spreading
     stage1 = run_spreading_study(case.material, design=sp.design, seeds=sp.seeds, speeds_m_s=sp.speeds_m_s,
                                  thicknesses_mm=sp.thicknesses_mm, case=sp.case, criteria=sp.criteria,
                                  choose_speed_m_s=sp.choose_speed_m_s, out_dir=inside(root, "spreading"),
                                  scheduler=scheduler, workers=workers, progress=progress,
-                                 engine=sp.engine, lammps=sp.lammps)
+                                 engine=sp.engine, lammps=sp.lammps, overwrite=True)
     win1 = stage1.window
     notes = []
     t_opt = win1.optimal_thickness_mm
@@ -254,7 +262,7 @@ def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_s
     layer_state: a spread layer's particle state, mapped onto every track's mesh; None: the
     homogeneous bed."""
     run = dict(points=case.sintering.points, settings=settings, out_dir=out_dir,
-               machine=case.machine.model_dump(), scheduler=None, progress=progress)
+               machine=case.machine.model_dump(), scheduler=None, progress=progress, overwrite=True)
     try:
         if layer_state is None:
             res = run_sinter(mat, **run)

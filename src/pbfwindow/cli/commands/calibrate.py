@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from ...io import inside, out_dir, write_json
+from ...io import case_hash, claim_out_dir, inside, write_json
+from ...materials import load_material
 from ...schema import arg_number
 from ...sintering.calibration import calibrate, read_reference
 from ...sintering.track import SinteringSettings
@@ -21,13 +22,20 @@ def add_arguments(p):
     p.add_argument("--layer-thickness-mm", type=arg_number(gt=0), default=0.13)
     p.add_argument("--mesh", default="reference", help="reference | converged | dx,dy,dz in mm")
     p.add_argument("--out", default="calibrate-out", metavar="DIR")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of another case in --out (default: refuse them)")
 
 
 def run(args) -> int:
     ref = read_reference(args.reference)
     s = SinteringSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh)
-    cal = calibrate(ref, args.material, fit_absorptivity=args.fit_absorptivity, settings=s)
-    path = write_json(inside(out_dir(args.out), "calibration.json"), cal)
+    mat = load_material(args.material)
+    # --out is checked (and owned) before the fit, which takes minutes
+    chash = case_hash({"reference": ref, "material": mat, "settings": s, "fit_absorptivity": args.fit_absorptivity})
+    root, _ = claim_out_dir(args.out, chash, overwrite=args.overwrite, results=("calibration.json",),
+                            command="calibrate")
+    cal = calibrate(ref, mat, fit_absorptivity=args.fit_absorptivity, settings=s)
+    path = write_json(inside(root, "calibration.json"), cal)
     print(f"beta = {cal['attenuation_per_m']:.1f} 1/m (penetration {cal['penetration_depth_mm']:.4f} mm), "
           f"A = {cal['absorptivity']:.4f}, rms relative residual {100 * cal['rms_relative_residual']:.1f} %")
     for r in cal["rows"]:

@@ -18,6 +18,8 @@ ORDER = 1
 
 def add_arguments(p):
     p.add_argument("--out", default="pbfwindow-demo", metavar="DIR", help="output folder (default pbfwindow-demo)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of another case in --out (default: refuse them)")
     p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None, help="Dask workers (default: one per core)")
     p.add_argument("--sintering-only", action="store_true",
                    help="only the sintering stage on the homogeneous tap-density bed (seconds)")
@@ -32,7 +34,7 @@ def demo_case():
 def run(args) -> int:
     if args.sintering_only:
         print("PEEK, layer 0.13 mm, preheat 330 C, 10 (P, v) tracks on the reference mesh")
-        res = run_sinter("peek", out_dir=args.out, progress=not args.quiet)
+        res = run_sinter("peek", out_dir=args.out, progress=not args.quiet, overwrite=args.overwrite)
         print(f"{len(res.rows)} tracks in {res.wall_s:.1f} s")
         print_window(res.window, res.files)
         return 0
@@ -40,7 +42,7 @@ def run(args) -> int:
     sp = case.spreading
     print(f"PEEK demo study: spreading t = {sp.thicknesses_mm} mm at 0.2 m/s on a "
           f"{sp.case['bed_length_m'] * 1e3:g} x {sp.case['bed_width_m'] * 1e3:g} mm bed, then sintering")
-    study = run_study(case, args.out, workers=args.workers, progress=not args.quiet)
+    study = run_study(case, args.out, workers=args.workers, progress=not args.quiet, overwrite=args.overwrite)
     print(f"study finished in {study['wall_s']:.0f} s")
     print_study(study)
     return 0

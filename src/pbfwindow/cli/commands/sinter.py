@@ -27,6 +27,8 @@ def add_arguments(p):
     p.add_argument("--smoothing-mm", type=arg_number(gt=0), default=None,
                    help="smoothing length of the layer mapping (default the layer's D50)")
     p.add_argument("--out", default="sinter-out", metavar="DIR", help="output folder (default sinter-out)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of another case in --out (default: refuse them)")
 
 
 def run(args) -> int:
@@ -34,7 +36,7 @@ def run(args) -> int:
     points = read_points(args.points) if args.points else None
     run = dict(points=points, settings=s, out_dir=args.out, machine=machine,
                scheduler=None if args.scheduler in (None, "none") else args.scheduler,
-               vtu=args.vtu, progress=not args.quiet, mechanics=args.mechanics)
+               vtu=args.vtu, progress=not args.quiet, mechanics=args.mechanics, overwrite=args.overwrite)
     if args.layer:
         res = sinter_on_layer(mat, args.layer, smoothing_m=None if args.smoothing_mm is None
                               else args.smoothing_mm * 1e-3, **run)

@@ -55,6 +55,8 @@ def add_arguments(p):
     p.add_argument("--snapshots", type=arg_int(ge=0, le=10000), help="VTU snapshots during spreading (default 10)")
     p.add_argument("--out", default="spread_out", metavar="DIR", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of another case in --out (default: refuse them)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--engine", choices=["builtin", "lammps"], default="builtin",
                    help="built-in DEM engine (default) or LAMMPS (MPI; `pip install pbfwindow[lammps]` "
@@ -95,7 +97,8 @@ def run(args) -> int:
         res = spread_lammps(case, args.out, ranks=args.ranks,
                             launcher=args.launcher,
                             executable=args.lammps, write_only=args.write_only,
-                            lammps_version=args.lammps_version, progress=not args.no_progress)
+                            lammps_version=args.lammps_version, progress=not args.no_progress,
+                            overwrite=args.overwrite)
         s = res["summary"]
         if args.write_only:
             print(f"LAMMPS deck for {s['spheres']} spheres, {s['steps']} steps of {s['time_step_s']:.3g} s: "
@@ -106,7 +109,7 @@ def run(args) -> int:
                   f"{s['sphere_steps_per_s']:.3g} sphere-steps/s, lost {s['particles_lost']}")
         print(f"results in {res['out_dir']}")
         return 0
-    res = spread(case, args.out, resume=args.resume, progress=not args.no_progress)
+    res = spread(case, args.out, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)
     s = res.summary
     print(f"{s['particles']} particles ({s['spheres']} spheres) + {s['base_particles']} base, "
           f"{s['steps']} steps of {s['time_step_s']:.3g} s, {s['wall_s']:.1f} s wall, "

@@ -27,6 +27,8 @@ def add_arguments(p):
                    help="'local' (a Dask LocalCluster, default), 'none' (in this process) or an address")
     p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None, help="LocalCluster workers (default: cores)")
     p.add_argument("--out", default="spreading-out", metavar="DIR")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of another case in --out (default: refuse them)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -45,7 +47,8 @@ def run(args) -> int:
     sched = None if args.scheduler == "none" else args.scheduler
     res = run_spreading_study(args.material, design=args.design, seeds=args.seeds, speeds_m_s=args.speeds_m_s,
                               thicknesses_mm=args.thicknesses_mm, case=case_overrides(args), out_dir=args.out,
-                              scheduler=sched, workers=args.workers, progress=not args.quiet)
+                              scheduler=sched, workers=args.workers, progress=not args.quiet,
+                              overwrite=args.overwrite)
     print(f"{len(res.rows)} runs in {res.wall_s:.0f} s ({res.reused} reused, {len(res.failed)} failed)")
     print_spreading_window(res.window)
     print_files(res.files)

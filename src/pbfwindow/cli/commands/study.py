@@ -18,6 +18,8 @@ def add_arguments(p):
                    help="'local' (Dask LocalCluster, default), 'none' or a scheduler address")
     p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None)
     p.add_argument("--out", default="study-out", metavar="DIR")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of another case in --out (default: refuse them)")
     p.add_argument("--heterogeneous", action="store_true",
                    help="also sinter the optimal and a poor (fastest, thinnest) spread layer mapped onto the thermal "
                         "mesh, windows side by side (same as [sintering] heterogeneous = true)")
@@ -39,7 +41,7 @@ def run(args) -> int:
     if args.heterogeneous:
         case = case.model_copy(update={"sintering": case.sintering.model_copy(update={"heterogeneous": True})})
     study = run_study(case, args.out, scheduler=None if args.scheduler == "none" else args.scheduler,
-                      workers=args.workers, progress=not args.quiet)
+                      workers=args.workers, progress=not args.quiet, overwrite=args.overwrite)
     print_study(study)
     return 0
 

@@ -24,8 +24,8 @@ import numpy as np
 from tqdm import tqdm
 
 from ...errors import InputError
+from ...io import atomic_path, claim_out_dir, inside, load_npz, save_npz, write_json, write_text
 from ...limits import check as check_bound
-from ...io import atomic_path, inside, load_npz, out_dir as make_out_dir, save_npz, write_json, write_text
 from ...materials import load_material
 from ...particles import ParticleState
 from .case import SpreadCase
@@ -392,28 +392,62 @@ def _case_hash(case: SpreadCase) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _arrays_digest(arrays: dict) -> str:
+    """A hash of every array (name, dtype, shape, bytes): a checkpoint is resumed only intact."""
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        if k == "digest":
+            continue
+        a = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _read_checkpoint(path, chash: str):
+    """(engine, run info) of an intact engine checkpoint of this case; else an InputError."""
+    d = load_npz(path, "engine checkpoint")
+    why = "it is damaged or was not written by this version"
+    try:
+        if str(d.get("digest", "")) != _arrays_digest(d):
+            raise ValueError("its arrays do not match their digest")
+        info = json.loads(str(d.pop("run_info")))
+        d.pop("digest")
+        if info["case_hash"] != chash:
+            raise InputError("--resume", str(path.parent), "the checkpoint belongs to a different case "
+                             "(rerun without --resume, with --overwrite, to start over)")
+        return Dem.from_arrays(d), info
+    except (KeyError, ValueError, TypeError, IndexError) as exc:
+        raise InputError("--resume", str(path), f"the checkpoint cannot be resumed: {why} ({exc}); "
+                         "rerun with --overwrite to start over") from None
+
+
 # ----------------------------------------------------------------------------- the run
-def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = True) -> SpreadResult:
+#: what a spreading run writes in its folder (removed when the folder is overwritten)
+SPREAD_RESULTS = ("layer.npz", "summary.json", "mid_spread.npz", "snapshots", "snapshots.pvd",
+                  "checkpoint.npz", "checkpoint_engine.npz", "lammps")
+
+
+def spread(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: bool = False,
+           progress: bool = True) -> SpreadResult:
     """Run factory -> settle -> spread -> settle and write the results into out_dir.
 
     Writes layer.npz (ParticleState, complete=True unless stopped by max_steps),
     summary.json, mid_spread.npz (velocities around the roller at mid-spread),
     snapshots/*.vtu + snapshots.pvd, checkpoint.npz + checkpoint_engine.npz.
-    `resume=True` continues from the checkpoint to the same result.
+    `resume=True` continues from the checkpoint to the same result.  The folder belongs to
+    one case (io.claim_out_dir): another case's folder is refused unless `overwrite`, which
+    clears it first.  snapshots = 0 writes no VTU at all.
     """
-    out = make_out_dir(out_dir)
+    chash = _case_hash(case)
+    out, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SPREAD_RESULTS, command="spread")
     ck_state, ck_eng = inside(out, "checkpoint.npz"), inside(out, "checkpoint_engine.npz")
     snapdir = inside(out, "snapshots")
-    chash = _case_hash(case)
     t_wall0 = time.perf_counter()
     prev_wall = 0.0
     snaps: list = []
     if resume and ck_eng.is_file():
-        d = load_npz(ck_eng, "engine checkpoint")
-        info = json.loads(str(d.pop("run_info")))
-        if info["case_hash"] != chash:
-            raise InputError("--resume", str(out), "the checkpoint belongs to a different case")
-        eng = Dem.from_arrays(d)
+        eng, info = _read_checkpoint(ck_eng, chash)
         dem = load_dem(case.material, case.shear_modulus_Pa)
         setup = Setup(case, dem, eng.par, eng.dt, info["rayleigh_s"], info["base_top"],
                       info["roller_z"], info["pile_length"], eng)
@@ -435,7 +469,8 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
             events.add(n_settle + (n_spread * k) // case.snapshots)
     snap_steps = {n_settle + (n_spread * k) // case.snapshots for k in range(1, case.snapshots + 1)} \
         if case.snapshots else set()
-    snap_steps |= {0, n_settle, n_total}
+    if case.snapshots:
+        snap_steps |= {0, n_settle, n_total}
     events |= set(range(case.checkpoint_interval_steps, stop_at, case.checkpoint_interval_steps))
     events = sorted(e for e in events if e <= stop_at)
 
@@ -497,6 +532,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
                 _state(setup, complete=False, meta={"stage": "checkpoint"}).save(ck_state)
                 arr = eng.state_arrays()
                 arr["run_info"] = np.array(json.dumps(info))
+                arr["digest"] = np.array(_arrays_digest(arr))
                 save_npz(ck_eng, **arr)
     finally:
         if bar is not None:

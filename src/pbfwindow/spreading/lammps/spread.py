@@ -15,10 +15,10 @@ import time
 from pathlib import Path
 
 from ...errors import InputError
-from ...io import inside, out_dir as make_out_dir, write_json
+from ...io import case_hash, claim_out_dir, inside, write_json
 from ...materials import load_material
 from ...particles import ParticleState
-from ..dem.spread import prepare_pile
+from ..dem.spread import SPREAD_RESULTS, prepare_pile
 from .deck import write_deck
 from .run import run_spreading
 
@@ -30,15 +30,17 @@ def spreading_steps(case, time_step_s: float) -> int:
 
 def spread_lammps(case, out_dir, *, ranks: int = 1, launcher=None, executable=None,
                   write_only: bool = False, lammps_version: str | None = None,
-                  timeout_s: float | None = None, progress: bool = False) -> dict:
+                  timeout_s: float | None = None, progress: bool = False, overwrite: bool = False) -> dict:
     """Run (or only write, for a cluster's batch system) the LAMMPS deck of a SpreadCase.
 
     Returns {"out_dir", "deck_dir", "layer" (ParticleState or None), "summary"}; writes
-    layer.npz and summary.json like the built-in engine (complete layers only).
+    layer.npz and summary.json like the built-in engine (complete layers only).  The folder
+    belongs to one case: another case's is refused unless `overwrite` (io.claim_out_dir).
     """
     if int(ranks) < 1:
         raise InputError("--ranks", ranks, "must be >= 1")
-    out = make_out_dir(out_dir)
+    out, _ = claim_out_dir(out_dir, case_hash({"engine": "lammps", "case": case.model_dump()}),
+                           overwrite=overwrite, results=SPREAD_RESULTS, command="spread --engine lammps")
     t0 = time.perf_counter()
     pile = prepare_pile(case, progress=progress)
     # the built-in engine's base reaches beyond the bed ends (under the roller's start and
