@@ -219,7 +219,7 @@ def read_csv(path, required: Sequence[str], what: str = "CSV file") -> list[dict
     """
     p = existing_file(path, what)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")   # a byte-order mark (Excel's UTF-8 CSV) is accepted
     except UnicodeDecodeError:
         raise InputError(what, str(path), "is not a UTF-8 text file") from None
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
@@ -227,6 +227,9 @@ def read_csv(path, required: Sequence[str], what: str = "CSV file") -> list[dict
         raise InputError(what, str(path), f"has no header; needs columns {list(required)}")
     reader = csv.DictReader(lines)
     cols = [c.strip() for c in (reader.fieldnames or [])]
+    dup = sorted({c for c in cols if cols.count(c) > 1})
+    if dup:
+        raise InputError(what, str(path), f"repeats column(s) {dup}; each column must appear once")
     missing = [c for c in required if c not in cols]
     if missing:
         raise InputError(what, str(path), f"lacks column(s) {missing}; has {cols}")
