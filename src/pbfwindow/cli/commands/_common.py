@@ -37,8 +37,8 @@ def add_material(p, default="peek"):
 
 
 def add_sinter_options(p):
-    p.add_argument("--layer-thickness-mm", type=arg_number(gt=0), default=0.13, help="layer thickness t (default 0.13)")
-    p.add_argument("--spot-diameter-mm", type=arg_number(gt=0), default=SPOT_DIAMETER_MM,
+    p.add_argument("--layer-thickness-mm", type=arg_number(), default=0.13, help="layer thickness t (default 0.13)")
+    p.add_argument("--spot-diameter-mm", type=arg_number(), default=SPOT_DIAMETER_MM,
                    help=f"laser spot diameter (default {SPOT_DIAMETER_MM:g})")
     p.add_argument("--mesh", default="reference",
                    help="fine mesh: 'reference' (0.03 x 0.03 x 0.05 mm, METHOD 3.4), 'converged' "
@@ -51,7 +51,7 @@ def add_sinter_options(p):
     for flag, key, what in (("--power-max-W", "power_max_W", "laser power limit"),
                             ("--speed-min-mm-s", "speed_min_mm_s", "scan speed minimum"),
                             ("--speed-max-mm-s", "speed_max_mm_s", "scan speed maximum")):
-        p.add_argument(flag, type=arg_number(gt=0), default=None, help=f"machine {what} (default {getattr(DEFAULT_MACHINE, key):g})")
+        p.add_argument(flag, type=arg_number(), default=None, help=f"machine {what} (default {getattr(DEFAULT_MACHINE, key):g})")
     p.add_argument("--scheduler", default=None, type=scheduler_arg,
                    help="run the points on Dask: 'local' (a LocalCluster) or a scheduler address")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -19,7 +19,7 @@ def add_arguments(p):
                    help="columns power_W, speed_mm_s, width_mm, depth_mm, peak_temperature_C")
     add_material(p)
     p.add_argument("--fit-absorptivity", action="store_true", help="fit A as well as beta")
-    p.add_argument("--layer-thickness-mm", type=arg_number(gt=0), default=0.13)
+    p.add_argument("--layer-thickness-mm", type=arg_number(), default=0.13)
     p.add_argument("--mesh", default="reference", help="reference | converged | dx,dy,dz in mm")
     p.add_argument("--out", default="calibrate-out", metavar="DIR")
     p.add_argument("--overwrite", action="store_true",

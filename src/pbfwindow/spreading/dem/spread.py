@@ -155,6 +155,31 @@ def phase_steps(case: SpreadCase, dt: float) -> tuple[int, int, int]:
     return int(round(n[0])), max(1, int(round(n[1]))), int(round(n[2]))
 
 
+def _sphere_radii(case: SpreadCase, dem: DemMaterial, psds) -> tuple[float, float]:
+    """(smallest, largest) sphere radius the powder's size distributions allow."""
+    lo, hi = [], []
+    for s, p in zip(dem.species, psds):
+        if s.shape == "fibre":
+            r = 0.5 * s.fibre_diameter_um * 1e-6 * case.fibre_coarse_grain
+            lo.append(r)
+            hi.append(r)
+        else:
+            lo.append(0.5 * p.d_min_m)
+            hi.append(0.5 * p.d_max_m)
+    return min(lo), max(hi)
+
+
+def check_width(case: SpreadCase, dem: DemMaterial, psds) -> None:
+    """The periodic width must hold two of the largest spheres with their skin: contacts are
+    found by the nearest periodic image, which needs every contact distance below W / 2."""
+    rmin, rmax = _sphere_radii(case, dem, psds)
+    need = 2.0 * (2.0 * rmax + case.skin_fraction * rmin)
+    if not case.bed_width_m > need:
+        raise InputError("bed_width_m", case.bed_width_m,
+                         f"must exceed {need:.3g} m: the periodic width must hold two of the largest spheres "
+                         f"(diameter {2 * rmax:.3g} m) with their neighbour skin")
+
+
 def check_cost(case: SpreadCase) -> SpreadCase:
     """Refuse a case whose run would exceed the dem_steps bound, before any particle is made.
 
@@ -162,10 +187,9 @@ def check_cost(case: SpreadCase) -> SpreadCase:
     powder's size distributions allow (the run itself uses the smallest one it drew)."""
     dem = load_dem(case.material, case.shear_modulus_Pa)
     psds = _species_psds(case, dem)
-    radii = [0.5 * (s.fibre_diameter_um * 1e-6 * case.fibre_coarse_grain if s.shape == "fibre" else p.d_min_m)
-             for s, p in zip(dem.species, psds)]
+    check_width(case, dem, psds)
     rho_min = min(s.density_kg_m3 for s in dem.species)
-    dt_r = rayleigh_time_step(min(radii), rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
+    dt_r = rayleigh_time_step(_sphere_radii(case, dem, psds)[0], rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
     phase_steps(case, case.time_step_s if case.time_step_s is not None else case.time_step_safety * dt_r)
     return case
 
@@ -208,8 +232,9 @@ def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
     par = pair_table(dem, _coarse_grain_scale(dem, case.fibre_coarse_grain))
     rng = np.random.default_rng(case.seed)
     W, L, R = case.bed_width_m, case.bed_length_m, case.roller_radius_m
-    bodies = make_powder(case, dem, rng)
     psds = _species_psds(case, dem)
+    check_width(case, dem, psds)
+    bodies = make_powder(case, dem, rng)
     # --- time step from the smallest sphere (Rayleigh) ---
     rmin = min(float(b[1].min()) for b in bodies)
     rho_min = min(dem.species[b[2]].density_kg_m3 for b in bodies)

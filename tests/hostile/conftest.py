@@ -1,0 +1,39 @@
+"""Hostile and careless input (issue 15): each case ends with exit code 2, one line on stderr
+naming the field, the value and the allowed range, no traceback, within seconds.
+
+Nothing here runs a real DEM spread or thermal sweep past its validation: where a case
+would only be refused after a run started, the run is replaced by a stub that fails the
+test if it is reached."""
+
+import pytest
+
+from pbfwindow.cli.main import main
+
+
+@pytest.fixture
+def refused(capsys):
+    """refused(argv, *needles, code=2): run the CLI; assert the exit code, one stderr line
+    holding every needle (field, value, range), no traceback; return that line."""
+    def run(argv, *needles, code=2):
+        rc = main([str(a) for a in argv])
+        err = capsys.readouterr().err
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert rc == code, (rc, err)
+        assert "Traceback" not in err, err
+        assert len(lines) == 1, err
+        for n in needles:
+            assert n in lines[0], (n, lines[0])
+        return lines[0]
+    return run
+
+
+@pytest.fixture
+def no_runs(monkeypatch):
+    """Fail the test if a sweep (DEM runs or thermal tracks) ever starts."""
+    def boom(*a, **k):
+        raise AssertionError("a run started before the input was refused")
+    import pbfwindow.sintering.track as track
+    import pbfwindow.spreading.study as sstudy
+    monkeypatch.setattr(sstudy, "run_points", boom)
+    monkeypatch.setattr(track, "run_points", boom)
+    return boom
