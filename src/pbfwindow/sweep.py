@@ -23,6 +23,8 @@ from .errors import InputError
 from .io import read_json, write_json
 from .limits import bound
 
+#: seconds to wait for a Dask scheduler given by address
+SCHEDULER_TIMEOUT_S = 10
 #: how a path inside the sweep's folder (the store's parent) is written in a stored point
 ROOT_MARK = "@root"
 
@@ -85,7 +87,7 @@ def _client(scheduler: str, workers: int | None):
                                dashboard_address=None)
         return Client(cluster), cluster
     try:
-        return Client(scheduler, timeout="10s"), None
+        return Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s"), None
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError("--scheduler", scheduler, f"no Dask scheduler answers there ({exc})") from None
 
