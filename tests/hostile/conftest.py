@@ -37,3 +37,11 @@ def no_runs(monkeypatch):
     monkeypatch.setattr(sstudy, "run_points", boom)
     monkeypatch.setattr(track, "run_points", boom)
     return boom
+
+
+@pytest.fixture
+def no_dem(monkeypatch):
+    """Fail the test if a DEM run gets as far as placing particles."""
+    import importlib
+    sp = importlib.import_module("pbfwindow.spreading.dem.spread")
+    monkeypatch.setattr(sp, "deposit", lambda *a, **k: pytest.fail("the DEM factory started"))

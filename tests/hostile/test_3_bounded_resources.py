@@ -34,13 +34,11 @@ def test_workers_bounded_in_the_api():
     (["--powder-mass-g", "900"], ["pile", "PBFWINDOW_MAX_PARTICLES"]),
     (["--bed-length-mm", "150", "--bed-width-mm", "40"], ["particle base", "PBFWINDOW_MAX_PARTICLES"]),
 ])
-def test_spread_cost_refused_before_allocating(tmp_path, refused, monkeypatch, argv, needles):
-    sp = importlib.import_module("pbfwindow.spreading.dem.spread")
-    monkeypatch.setattr(sp, "deposit", lambda *a, **k: pytest.fail("the factory started"))
+def test_spread_cost_refused_before_allocating(tmp_path, refused, no_dem, argv, needles):
     refused(["spread", "--out", tmp_path / "o", "--no-progress"] + argv, *needles)
 
 
-def test_dem_step_bound_is_configurable(tmp_path, refused, monkeypatch):
+def test_dem_step_bound_is_configurable(tmp_path, refused, no_dem, monkeypatch):
     monkeypatch.setenv("PBFWINDOW_MAX_DEM_STEPS", "1000")
     refused(["spread", "--out", tmp_path / "o", "--no-progress"], "above the bound 1e+03", "PBFWINDOW_MAX_DEM_STEPS")
     monkeypatch.setenv("PBFWINDOW_MAX_DEM_STEPS", "lots")

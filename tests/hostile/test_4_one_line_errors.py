@@ -44,7 +44,7 @@ def test_calibrate_inf_in_reference(tmp_path, refused, monkeypatch):
 @pytest.mark.parametrize("flag", ["--bed-length-mm", "--bed-width-mm", "--roller-diameter-mm",
                                   "--layer-thickness-mm", "--powder-mass-g", "--omega-rad-s"])
 @pytest.mark.parametrize("value", ["inf", "1e30", "nan"])
-def test_spread_geometry_and_mass_flags(tmp_path, refused, flag, value):
+def test_spread_geometry_and_mass_flags(tmp_path, refused, no_dem, flag, value):
     refused(["spread", flag, value, "--out", tmp_path / "o", "--no-progress"], flag, "finite")
 
 

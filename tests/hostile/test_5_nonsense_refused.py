@@ -25,12 +25,12 @@ def test_one_finite_rule_for_records_and_flags():
 
 
 @pytest.mark.parametrize("flag", ["--speed-m-s", "--time-step-s", "--fibre-coarse-grain"])
-def test_spread_inf_is_not_a_speed(tmp_path, refused, flag):
+def test_spread_inf_is_not_a_speed(tmp_path, refused, no_dem, flag):
     refused(["spread", flag, "inf", "--out", tmp_path / "o", "--no-progress"], flag, "inf", "finite")
     assert not (tmp_path / "o" / "layer.npz").exists()
 
 
-def test_periodic_width_below_the_particles(tmp_path, refused):
+def test_periodic_width_below_the_particles(tmp_path, refused, no_dem):
     refused(["spread", "--bed-width-mm", "0.1", "--out", tmp_path / "o", "--no-progress"],
             "bed_width_m", "0.0001", "must exceed", "largest spheres")
 
