@@ -2,7 +2,6 @@
 estimated before anything is allocated or looped over, and refused beyond a documented
 bound that an environment variable raises."""
 
-import importlib
 import json
 import zipfile
 from importlib import resources

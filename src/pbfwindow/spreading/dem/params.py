@@ -12,7 +12,7 @@ import math
 from typing import Literal, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_validator
 
 from ...errors import InputError, from_validation
 from ...materials import load_material
