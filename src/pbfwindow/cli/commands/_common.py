@@ -20,7 +20,8 @@ from ...spreading.window import SpreadingWindow
 WORKERS_MAX = int(bound("workers"))
 #: --ranks of a LAMMPS run
 RANKS_MAX = 4096
-_ADDRESS = re.compile(r"^((tcp|tls|ucx|ws|wss)://)?[A-Za-z0-9_.\-]+:\d{1,5}$|^(tcp|tls|ucx|ws|wss)://\[[0-9A-Fa-f:]+\]:\d{1,5}$")
+_ADDRESS = re.compile(r"^((tcp|tls|ucx|ws|wss)://)?[A-Za-z0-9_.\-]+:\d{1,5}$"
+                      r"|^(tcp|tls|ucx|ws|wss)://\[[0-9A-Fa-f:]+\]:\d{1,5}$")
 
 
 def scheduler_arg(text: str) -> str:
@@ -51,7 +52,8 @@ def add_sinter_options(p):
     for flag, key, what in (("--power-max-W", "power_max_W", "laser power limit"),
                             ("--speed-min-mm-s", "speed_min_mm_s", "scan speed minimum"),
                             ("--speed-max-mm-s", "speed_max_mm_s", "scan speed maximum")):
-        p.add_argument(flag, type=arg_number(), default=None, help=f"machine {what} (default {getattr(DEFAULT_MACHINE, key):g})")
+        p.add_argument(flag, type=arg_number(), default=None,
+                       help=f"machine {what} (default {getattr(DEFAULT_MACHINE, key):g})")
     p.add_argument("--scheduler", default=None, type=scheduler_arg,
                    help="run the points on Dask: 'local' (a LocalCluster) or a scheduler address")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

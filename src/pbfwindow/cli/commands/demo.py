@@ -20,7 +20,8 @@ def add_arguments(p):
     p.add_argument("--out", default="pbfwindow-demo", metavar="DIR", help="output folder (default pbfwindow-demo)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the results of another case in --out (default: refuse them)")
-    p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None, help="Dask workers (default: one per core)")
+    p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None,
+                   help="Dask workers (default: one per core)")
     p.add_argument("--sintering-only", action="store_true",
                    help="only the sintering stage on the homogeneous tap-density bed (seconds)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

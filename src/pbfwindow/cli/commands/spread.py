@@ -44,7 +44,8 @@ def add_arguments(p):
     p.add_argument("--roller-diameter-mm", type=arg_number(gt=0), help="default 5")
     p.add_argument("--bed-length-mm", type=arg_number(gt=0), help="default 3")
     p.add_argument("--bed-width-mm", type=arg_number(gt=0), help="periodic width (default 0.5)")
-    p.add_argument("--particles", type=arg_int(ge=1, le=5_000_000), help="pile particles of the sphere species (default 3000)")
+    p.add_argument("--particles", type=arg_int(ge=1, le=5_000_000),
+                   help="pile particles of the sphere species (default 3000)")
     p.add_argument("--powder-mass-g", type=arg_number(gt=0), help="pile mass instead of --particles")
     p.add_argument("--seed", type=arg_int(ge=0, le=2**32 - 1), help="random seed (default 0)")
     p.add_argument("--max-steps", type=arg_int(ge=1), help="stop after this many steps (benchmarks)")

@@ -25,7 +25,8 @@ def add_arguments(p):
     p.add_argument("--bed-width-mm", type=arg_number(gt=0))
     p.add_argument("--scheduler", default="local", type=scheduler_arg,
                    help="'local' (a Dask LocalCluster, default), 'none' (in this process) or an address")
-    p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None, help="LocalCluster workers (default: cores)")
+    p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None,
+                   help="LocalCluster workers (default: cores)")
     p.add_argument("--out", default="spreading-out", metavar="DIR")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the results of another case in --out (default: refuse them)")

@@ -25,7 +25,8 @@ def add_arguments(p):
                         "mesh, windows side by side (same as [sintering] heterogeneous = true)")
     p.add_argument("--engine", choices=["builtin", "lammps"], default=None,
                    help="DEM engine of the spreading stage (default: the case's, builtin)")
-    p.add_argument("--ranks", type=arg_int(ge=1, le=RANKS_MAX), default=None, help="MPI ranks per LAMMPS run (with --engine lammps)")
+    p.add_argument("--ranks", type=arg_int(ge=1, le=RANKS_MAX), default=None,
+                   help="MPI ranks per LAMMPS run (with --engine lammps)")
     p.add_argument("--launcher", default=None, help="LAMMPS launcher, e.g. 'mpirun -np {ranks}'")
     p.add_argument("--lammps", metavar="EXE", default=None, help="LAMMPS executable")
     p.add_argument("--quiet", action="store_true")

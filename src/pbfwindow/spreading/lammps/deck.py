@@ -274,7 +274,8 @@ def write_deck(state: ParticleState, material, out_dir, *, layer_thickness_m: fl
     s0 = settle_steps
     base_ids = _id_ranges(ids[state.fixed])
     L = [f"# pbfwindow LAMMPS deck ({DECK_FORMAT}) for LAMMPS {version}",
-         f"# material {_comment_text(getattr(material, 'key', '?'))}: {state.n} spheres ({int(state.fixed.sum())} fixed base), "
+         f"# material {_comment_text(getattr(material, 'key', '?'))}: {state.n} spheres "
+         f"({int(state.fixed.sum())} fixed base), "
          f"{ntypes} types (species x size bin)",
          "units si", "dimension 3", "atom_style sphere", "atom_modify map array", "boundary f p fm",
          "newton off",
