@@ -32,7 +32,7 @@ def test_spread_inf_is_not_a_speed(tmp_path, refused, no_dem, flag):
 
 def test_periodic_width_below_the_particles(tmp_path, refused, no_dem):
     refused(["spread", "--bed-width-mm", "0.1", "--out", tmp_path / "o", "--no-progress"],
-            "bed_width_m", "0.0001", "must exceed", "largest spheres")
+            "bed_width_m", "0.0001", "must exceed", "largest sphere")
 
 
 def test_reference_peak_temperature_1e308(tmp_path, refused):

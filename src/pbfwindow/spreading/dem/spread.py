@@ -170,14 +170,14 @@ def _sphere_radii(case: SpreadCase, dem: DemMaterial, psds) -> tuple[float, floa
 
 
 def check_width(case: SpreadCase, dem: DemMaterial, psds) -> None:
-    """The periodic width must hold two of the largest spheres with their skin: contacts are
-    found by the nearest periodic image, which needs every contact distance below W / 2."""
+    """The periodic width must exceed the largest sphere with its neighbour skin, so that no
+    sphere reaches its own periodic image."""
     rmin, rmax = _sphere_radii(case, dem, psds)
-    need = 2.0 * (2.0 * rmax + case.skin_fraction * rmin)
+    need = 2.0 * rmax + case.skin_fraction * rmin
     if not case.bed_width_m > need:
         raise InputError("bed_width_m", case.bed_width_m,
-                         f"must exceed {need:.3g} m: the periodic width must hold two of the largest spheres "
-                         f"(diameter {2 * rmax:.3g} m) with their neighbour skin")
+                         f"must exceed {need:.3g} m: the periodic width must be wider than the largest "
+                         f"sphere (diameter {2 * rmax:.3g} m) with its neighbour skin")
 
 
 def check_cost(case: SpreadCase) -> SpreadCase:
