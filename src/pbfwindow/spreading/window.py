@@ -61,24 +61,23 @@ class WindowCriteria(BaseModel):
     model_config = FINITE_INPUT
     density_reference: Literal["plateau", "best_overall", "tap_density"] = Field(
         "plateau", description="what the density is compared with")
-    density_tolerance_fraction: float = Field(
-        0.05, ge=0.0, lt=1.0, description="allowed shortfall of the mean density below the reference")
-    sd_tolerance_fraction: float = Field(
-        0.5, ge=0.0, description="allowed relative excess of the density SD over the best SD")
-    sd_tolerance_abs_g_cm3: float = Field(
-        0.005, ge=0.0, description="allowed absolute excess of the density SD over the best SD (g/cm3)")
-    sq_max_fraction_of_thickness: Optional[float] = Field(
-        0.25, gt=0.0, description="largest surface Sq as a fraction of the layer thickness (None: off)")
-    sq_max_fraction_of_d50: Optional[float] = Field(
-        None, gt=0.0, description="largest surface Sq as a fraction of D50 (None: off)")
-    max_bare_patch_fraction: Optional[float] = Field(
-        0.01, ge=0.0, le=1.0, description="largest area fraction of bare patches that hold a D50 disc "
-                                          "(None: off)")
-    max_bare_fraction: Optional[float] = Field(
-        None, ge=0.0, le=1.0, description="largest see-through (uncovered) area fraction (None: off)")
-    d50_um: Optional[float] = Field(None, gt=0.0, description="D50 of the powder (from the material if unset)")
-    tap_density_g_cm3: Optional[float] = Field(
-        None, gt=0.0, description="tap density (from the material if unset; needed for tap_density)")
+    density_tolerance_fraction: Number(ge=0.0, lt=1.0) = Field(
+        0.05, description="allowed shortfall of the mean density below the reference")
+    sd_tolerance_fraction: Number(ge=0.0) = Field(
+        0.5, description="allowed relative excess of the density SD over the best SD")
+    sd_tolerance_abs_g_cm3: Number(ge=0.0) = Field(
+        0.005, description="allowed absolute excess of the density SD over the best SD (g/cm3)")
+    sq_max_fraction_of_thickness: Number(gt=0.0, optional=True) = Field(
+        0.25, description="largest surface Sq as a fraction of the layer thickness (None: off)")
+    sq_max_fraction_of_d50: Number(gt=0.0, optional=True) = Field(
+        None, description="largest surface Sq as a fraction of D50 (None: off)")
+    max_bare_patch_fraction: Number(ge=0.0, le=1.0, optional=True) = Field(
+        0.01, description="largest area fraction of bare patches that hold a D50 disc (None: off)")
+    max_bare_fraction: Number(ge=0.0, le=1.0, optional=True) = Field(
+        None, description="largest see-through (uncovered) area fraction (None: off)")
+    d50_um: Number(gt=0.0, optional=True) = Field(None, description="D50 of the powder (from the material if unset)")
+    tap_density_g_cm3: Number(gt=0.0, optional=True) = Field(
+        None, description="tap density (from the material if unset; needed for tap_density)")
 
 
 def make_criteria(criteria=None, **overrides) -> WindowCriteria:
