@@ -23,20 +23,21 @@ from typing import Annotated, Callable, Protocol
 from pydantic import BaseModel, BeforeValidator, Field
 
 from ..errors import InputError, require_positive
-from ..io import inside, read_csv, write_csv, write_json
+from ..io import case_hash, claim_out_dir, inside, read_csv, write_csv, write_json
 from ..io import out_dir as make_out_dir
 from ..materials import Material, load_material
 from ..schema import Number, Record
-from ..sweep import run_points
+from ..sweep import PointsFailed, run_points
 from . import laser
-from .laser import DEFAULT_MACHINE, energy_density_J_mm2
+from .laser import DEFAULT_MACHINE, MachineLimits, energy_density_J_mm2
 from .mechanics.elastic import ElasticProperties
 from .mechanics.history import MechanicsSettings, mechanics_from_thermal
 from .melt_pool import MELT_POOLS_CSV_COLUMNS, MeltPool, MeltPoolRow, melt_pool_metrics, melt_pool_row, melt_pool_rows
 from .thermal import MESH_PRESETS, Beam, BedField, BedProperties, build_mesh, simulate, single_track
 from .thermal.mesh import Mesh
+from .thermal.properties import T_GRID_MAX_C
 from .thermal.solver import ThermalResult
-from .window import BedOptics, LaserWindow, window_from_melt_pools
+from .window import BedOptics, LaserWindow, NoWindow, window_from_melt_pools
 
 #: Default (P [W], v [mm/s]) points of the sweep: E_P from 0.0033 to 0.027 J/mm^2 around the PEEK window.
 DEFAULT_POINTS = [(8, 4000), (8, 3000), (12, 3000), (20, 4000), (16, 3000), (20, 3000),
@@ -59,6 +60,39 @@ def parse_mesh(spec) -> tuple[float, float, float]:
     for a, v in zip("xyz", vals):
         require_positive(f"mesh size d{a}", v)
     return vals
+
+
+#: The range of a sweep point: a polymer machine's laser and scanner, with room to spare
+#: (METHOD 4's points lie at 8-32 W and 1000-4000 mm/s).
+POWER_MAX_W = 1000.0
+SPEED_MIN_MM_S, SPEED_MAX_MM_S = 1.0, 100_000.0
+
+
+class SweepPoint(Record):
+    """One (P, v) point of a sweep."""
+
+    power_W: Number(gt=0, le=POWER_MAX_W)
+    speed_mm_s: Number(ge=SPEED_MIN_MM_S, le=SPEED_MAX_MM_S)
+
+
+def check_points(points, where: str = "points") -> list[tuple[float, float]]:
+    """(power_W, speed_mm_s) pairs, each within SweepPoint's range; at least one."""
+    pts = list(points)
+    if not pts:
+        raise InputError(where, "[]", "need at least one (power_W, speed_mm_s) point")
+    out = []
+    for i, pt in enumerate(pts, start=1):
+        if isinstance(pt, Mapping):
+            data = pt
+        else:
+            try:
+                P, v = pt
+            except (TypeError, ValueError):
+                raise InputError(f"{where} row {i}", pt, "must be a pair (power_W, speed_mm_s)") from None
+            data = {"power_W": P, "speed_mm_s": v}
+        p = SweepPoint.model_validate(data, where=f"{where} row {i} ")
+        out.append((p.power_W, p.speed_mm_s))
+    return out
 
 
 class SinteringSettings(Record):
@@ -162,6 +196,21 @@ def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:
     return row.model_dump()
 
 
+def check_sweep(material: Material, points, settings: SinteringSettings) -> list[tuple[float, float]]:
+    """Everything a sweep needs, checked before its first track: the points (default: DEFAULT_POINTS),
+    the optics, the mesh (not too coarse for the spot, within the mesh-node bound) and the HAZ
+    threshold.  Returns the points."""
+    pts = check_points(points if points is not None else DEFAULT_POINTS)
+    beam = beam_of(material, settings)
+    build_mesh((0.0, settings.track_length_m, 0.0, 0.0), settings.mesh, beam.spot_radius_m,
+               settings.layer_thickness_m, beam.attenuation_per_m)
+    preheat = material.powder.preheat_C if settings.preheat_C is None else settings.preheat_C
+    haz = settings.haz_outer_C
+    if haz is not None and not preheat < haz < T_GRID_MAX_C:
+        raise InputError("haz_outer_C", haz, f"must lie between the preheat {preheat:g} C and {T_GRID_MAX_C:g} C")
+    return pts
+
+
 def sinter_sweep(material: Material | str, points=None, settings: SinteringSettings | None = None,
                  *, store_dir=None, scheduler: str | None = None, progress: bool = True,
                  vtu_dir=None, bed: BedBuilder | None = None) -> list[MeltPoolRow]:
@@ -174,15 +223,7 @@ def sinter_sweep(material: Material | str, points=None, settings: SinteringSetti
     """
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinteringSettings()
-    pts = list(points) if points is not None else list(DEFAULT_POINTS)
-    if not pts:
-        raise InputError("points", "[]", "need at least one (power_W, speed_mm_s) point")
-    for P, v in pts:
-        require_positive("power_W", P)
-        require_positive("speed_mm_s", v)
-    beam = beam_of(material, s)  # fail early: no optics, a mesh too coarse for the spot
-    build_mesh((0.0, s.track_length_m, 0.0, 0.0), s.mesh, beam.spot_radius_m, s.layer_thickness_m,
-               beam.attenuation_per_m)
+    pts = check_sweep(material, points, s)
     mat = material.model_dump()
     tasks = [{"material": mat, "settings": s.model_dump(), "power_W": float(P), "speed_mm_s": float(v)}
              for P, v in pts]
@@ -195,8 +236,9 @@ def sinter_sweep(material: Material | str, points=None, settings: SinteringSetti
     fn = _track_task if bed is None else partial(_track_task, bed=bed)
     out = run_points(fn, tasks, store_dir, scheduler=scheduler, progress=progress, desc="tracks")
     if out.failed:
-        msgs = "; ".join(f"P={t['power_W']} W v={t['speed_mm_s']} mm/s: {e}" for t, e in out.failed)
-        raise RuntimeError(f"{len(out.failed)} sweep point(s) failed: {msgs}")
+        t, err = out.failed[0]
+        raise PointsFailed("sweep point", f"P = {t['power_W']:g} W, v = {t['speed_mm_s']:g} mm/s", f"failed: {err}",
+                           f"{len(out.failed)} of {len(tasks)} points failed; the finished ones are kept")
     rows = melt_pool_rows(out.results, s.spot_diameter_mm)
     return sorted(rows, key=lambda r: r.energy_density_J_mm2)
 
@@ -204,12 +246,7 @@ def sinter_sweep(material: Material | str, points=None, settings: SinteringSetti
 def read_points(path) -> list[tuple[float, float]]:
     """A points CSV with columns power_W, speed_mm_s."""
     rows = read_csv(path, ["power_W", "speed_mm_s"], what="points file")
-    pts = []
-    for i, r in enumerate(rows, start=1):
-        require_positive(f"points file row {i} power_W", r["power_W"])
-        require_positive(f"points file row {i} speed_mm_s", r["speed_mm_s"])
-        pts.append((r["power_W"], r["speed_mm_s"]))
-    return pts
+    return check_points([(r["power_W"], r["speed_mm_s"]) for r in rows], where="points file")
 
 
 class SinteringRun(BaseModel):
@@ -222,10 +259,14 @@ class SinteringRun(BaseModel):
     wall_s: float
 
 
+#: what a sintering run writes in its folder besides its point store
+SINTER_RESULTS = ("melt_pools.csv", "window.json", "window.png", "fits.png", "sinter.json", "vtu", "mechanics")
+
+
 def run_sinter(material: Material | str = "peek", *, points=None, settings: SinteringSettings | None = None,
                out_dir=None, machine: dict | None = None, scheduler: str | None = None,
                vtu: bool = False, progress: bool = True, plots: bool = True,
-               mechanics: bool = False, bed: BedBuilder | None = None) -> SinteringRun:
+               mechanics: bool = False, bed: BedBuilder | None = None, overwrite: bool = False) -> SinteringRun:
     """The sintering stage end to end: sweep -> melt_pools.csv -> window.json + plots.
 
     machine: limits that replace DEFAULT_MACHINE's (power_min_W, power_max_W,
@@ -235,23 +276,35 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     bed: a BedBuilder (e.g. a spread layer mapped onto each track's mesh): the sweep and
     the window on that bed; settings.layer_thickness_m should be the bed's layer
     thickness (pbfwindow.coupling.mapping.sinter_on_layer sees to it).
-    Finished tracks are kept in out_dir/points/ so a rerun resumes.
+    Finished tracks are kept in out_dir/points/ so a rerun resumes.  out_dir belongs to one
+    case (io.claim_out_dir): another case's results are refused unless `overwrite`, which
+    clears them (the point store, keyed by each track's inputs, stays).
     """
     t0 = time.perf_counter()
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinteringSettings()
     lim = dict(DEFAULT_MACHINE.model_dump(), **(machine or {}))
-    root = make_out_dir(out_dir) if out_dir is not None else None
+    MachineLimits(**lim)
+    pts = check_sweep(material, points, s)   # before the folder is touched
+    root = None
+    if out_dir is not None:
+        chash = case_hash({"material": material, "settings": s, "points": pts, "machine": lim, "vtu": vtu,
+                           "mechanics": mechanics, "bed": bed.key if bed is not None else None})
+        root, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SINTER_RESULTS, keep=("points",),
+                                command="sinter")
     vtu_dir = inside(root, "vtu") if (vtu and root is not None) else None
-    rows = sinter_sweep(material, points, s, store_dir=inside(root, "points") if root else None,
+    rows = sinter_sweep(material, pts, s, store_dir=inside(root, "points") if root else None,
                         scheduler=scheduler, progress=progress, vtu_dir=vtu_dir, bed=bed)
     files = {}  # the melt pools are kept even when no window can be derived from them
     if root is not None:
         files["melt_pools_csv"] = write_csv(inside(root, "melt_pools.csv"), MELT_POOLS_CSV_COLUMNS,
                                             [[getattr(r, c) for c in MELT_POOLS_CSV_COLUMNS] for r in rows])
     # no interior point (d = 1.5 t beyond the SSR) still leaves a window and a contour: kept, flagged
-    window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
-                                    spot_diameter_mm=s.spot_diameter_mm, require_interior=False, **lim)
+    try:
+        window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
+                                        spot_diameter_mm=s.spot_diameter_mm, require_interior=False, **lim)
+    except InputError as exc:   # the sweep ran: its melt pools give no window
+        raise NoWindow(exc.field, exc.value, exc.allowed, exc.hint) from None
     optics = BedOptics(attenuation_per_m=material.optics.attenuation_per_m,
                        absorptivity=material.optics.absorptivity,
                        porosity=BedProperties.from_material(material, s.porosity).porosity)

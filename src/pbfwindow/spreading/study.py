@@ -17,11 +17,10 @@ import numba
 from pydantic import BaseModel
 
 from ..errors import InputError, require_range
-from ..io import inside, read_json, write_csv
-from ..io import out_dir as make_out_dir
+from ..io import case_hash, claim_out_dir, inside, read_json, write_csv
 from ..materials import load_material
 from ..particles import ParticleState
-from ..sweep import PointFailed, run_points
+from ..sweep import PointFailed, PointsFailed, check_workers, run_points
 from . import dem
 from .dem import SpreadCase
 from .dem.engine import BlowUpError
@@ -48,8 +47,13 @@ STUDY_BED = {"bed_length_m": 1.2e-3, "bed_width_m": 0.3e-3, "settle_time_s": 0.5
 STUDY_FIBRE_COARSE_GRAIN = 3.0
 #: bumped when the layer metrics change: stored rows are re-analysed, DEM is not rerun
 LAYER_ANALYSIS_VERSION = 2
+#: seeds per point of a study
+MAX_SEEDS = 100
 #: a run that blows up is retried this many times, each at half the time step
 BLOWUP_RETRIES = 2
+
+#: what a spreading study writes in its folder besides its point store and runs
+STUDY_RESULTS = ("spreading.csv", "spreading_window.json", "spreading_*.png")
 
 ROW_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
                "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
@@ -105,7 +109,7 @@ def spread_and_analyze(task: dict) -> dict:
         case = SpreadCase.build(**c)
         run_dir = task["run_dir"] if attempt == 0 else f"{task['run_dir']}_dt{2 ** attempt}"
         try:
-            res = dem.spread(case, run_dir, resume=True, progress=False)
+            res = dem.spread(case, run_dir, resume=True, overwrite=True, progress=False)
             break
         except BlowUpError as exc:
             errors.append(f"safety {case.time_step_safety:g}: {exc}")
@@ -121,7 +125,7 @@ def _spread_lammps(task: dict):
     lmp = dict(task.get("lammps") or {})
     try:
         res = spread_lammps(case, task["run_dir"], ranks=int(lmp.get("ranks", 1)), launcher=lmp.get("launcher"),
-                            executable=lmp.get("executable"), timeout_s=lmp.get("timeout_s"))
+                            executable=lmp.get("executable"), timeout_s=lmp.get("timeout_s"), overwrite=True)
     except LammpsRunError as exc:   # a failed or killed run: reported, the other points go on
         raise PointFailed(f"LAMMPS, u = {case.speed_m_s} m/s, t = {case.layer_thickness_m * 1e3:g} mm, "
                           f"seed {case.seed}: {exc}") from None
@@ -174,6 +178,21 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     and, for blends, the fibre coarse-graining.
     """
     mat = load_material(material)
+    tasks = []
+    for c in study_cases(material, points, seeds, case):
+        u, t, seed = c["speed_m_s"], c["layer_thickness_m"] * 1e3, c["seed"]
+        task = {"case": c, "run_dir": str(inside(root, f"runs/{mat.key}_u{u:g}_t{t:g}_s{seed}")), "threads": 1}
+        if engine == "lammps":   # part of the point's hash: the engines' layers are stored apart
+            task.update(engine="lammps", lammps=dict(lammps or {}))
+        tasks.append(task)
+    return tasks
+
+
+def study_cases(material: str, points, seeds: int, case: dict | None) -> list[dict]:
+    """The SpreadCase (plain dict) of every point and seed, each validated and its cost (time
+    steps) bounded before any run starts.  The user's case fields win; the study fills in its bed
+    (STUDY_BED), a dosed pile and, for blends, the fibre coarse-graining."""
+    mat = load_material(material)
     base = dict(case or {})
     base.pop("seed", None)
     for k, v in STUDY_BED.items():
@@ -183,16 +202,41 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     if not {"particles", "powder_mass_kg", "dose_factor"} & set(base):
         base["dose_factor"] = DEFAULT_DOSE_FACTOR
     material = str(material)
-    tasks = []
+    cases = []
     for u, t in points:
         for s in range(int(seeds)):
             c = dict(base, material=material, speed_m_s=float(u), layer_thickness_m=float(t) * 1e-3, seed=int(s))
-            SpreadCase.build(**c)  # validate every point before any run starts
-            task = {"case": c, "run_dir": str(inside(root, f"runs/{mat.key}_u{u:g}_t{t:g}_s{s}")), "threads": 1}
-            if engine == "lammps":   # part of the point's hash: the engines' layers are stored apart
-                task.update(engine="lammps", lammps=dict(lammps or {}))
-            tasks.append(task)
-    return tasks
+            try:
+                dem.check_cost(SpreadCase.build(**c))
+            except InputError as exc:
+                raise InputError(f"spreading run u = {u:g} m/s, t = {t:g} mm: {exc.field}", exc.value,
+                                 exc.allowed) from None
+            cases.append(c)
+    return cases
+
+
+def check_spreading_study(material: str, *, design: str, seeds: int, speeds_m_s, thicknesses_mm,
+                          case: dict | None, criteria: dict | None, choose_speed_m_s, engine: str,
+                          lammps: dict | None, workers: int | None) -> list[tuple[float, float]]:
+    """Everything the spreading study needs, checked before its first run: the material, the
+    engine (and LAMMPS), the seeds, the workers, the design, every run's case and cost, the
+    criteria and the speed to choose at.  Returns the design points."""
+    load_material(material)
+    if engine not in ("builtin", "lammps"):
+        raise InputError("--engine", engine, "must be builtin or lammps")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+        raise InputError("--seeds", seeds, f"must be an integer in [1, {MAX_SEEDS}]")
+    check_workers(workers)
+    points = design_points(design, speeds_m_s, thicknesses_mm)
+    make_criteria(criteria)
+    if choose_speed_m_s is not None:
+        speeds = sorted({u for u, _ in points})
+        if not any(abs(float(choose_speed_m_s) - u) <= 1e-9 for u in speeds):
+            raise InputError("choose_speed_m_s", choose_speed_m_s, f"must be one of the design's speeds {speeds}")
+    study_cases(material, points, seeds, case)
+    if engine == "lammps":
+        find_lammps((lammps or {}).get("executable"))   # a clear message before any point starts
+    return points
 
 
 class SpreadingStudyRun(BaseModel):
@@ -213,37 +257,39 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
                         criteria: dict | None = None, choose_speed_m_s: float | None = None,
                         out_dir="spreading-out", scheduler: str | None = "local",
                         workers: int | None = None, progress: bool = True, engine: str = "builtin",
-                        lammps: dict | None = None) -> SpreadingStudyRun:
+                        lammps: dict | None = None, overwrite: bool = False) -> SpreadingStudyRun:
     """Run the study and write spreading.csv, the plots and spreading_window.json.
 
     engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
-    timeout_s); the built-in factory still makes and settles each pile.
+    timeout_s); the built-in factory still makes and settles each pile.  out_dir belongs to
+    one study (io.claim_out_dir): another study's results are refused unless `overwrite`,
+    which clears them (the point store and the runs, each keyed by its case, stay).
     """
+    points = check_spreading_study(material, design=design, seeds=seeds, speeds_m_s=speeds_m_s,
+                                   thicknesses_mm=thicknesses_mm, case=case, criteria=criteria,
+                                   choose_speed_m_s=choose_speed_m_s, engine=engine, lammps=lammps,
+                                   workers=workers)
     mat = load_material(material)
-    if engine not in ("builtin", "lammps"):
-        raise InputError("--engine", engine, "must be builtin or lammps")
-    if engine == "lammps":
-        find_lammps((lammps or {}).get("executable"))   # a clear message before any point starts
-    if int(seeds) < 1:
-        raise InputError("--seeds", seeds, "must be >= 1")
-    root = make_out_dir(out_dir)
-    tasks = study_tasks(material, design_points(design, speeds_m_s, thicknesses_mm), seeds, case, root,
-                        engine=engine, lammps=lammps)
+    chash = case_hash({"cases": study_cases(material, points, seeds, case), "criteria": criteria,
+                       "choose_speed_m_s": choose_speed_m_s, "engine": engine, "lammps": lammps})
+    root, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=STUDY_RESULTS, keep=("points", "runs"),
+                            command="spreading-study")
+    tasks = study_tasks(material, points, seeds, case, root, engine=engine, lammps=lammps)
     t0 = time.perf_counter()
     out = run_points(spread_and_analyze, tasks, inside(root, "points"), scheduler=scheduler,
                      workers=workers, progress=progress, desc=f"spreading {mat.key}")
     rows = [current_row(r) for r in out.results if r is not None]
     failed = [{"case": t["case"], "error": e} for t, e in out.failed]
-    files = {}
-    if rows:
-        files["spreading_csv"] = str(write_csv(inside(root, "spreading.csv"), ROW_COLUMNS,
-                                               [[r[c] for c in ROW_COLUMNS] for r in rows]))
-        from .plots import write_window_report   # matplotlib: imported when the plots are drawn
-        files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
-                                         material_models={mat.key: mat}))
-        window = SpreadingWindow.model_validate(read_json(files["json"]))
-    else:
-        window = SpreadingWindow(material=mat.key, criteria=make_criteria(criteria),
-                                 reason="every spreading run failed")
+    if not rows:
+        t, err = out.failed[0]
+        raise PointsFailed("spreading study", f"{len(out.failed)} of {len(tasks)} runs",
+                           f"every run failed; the first (u = {t['case']['speed_m_s']:g} m/s, "
+                           f"t = {t['case']['layer_thickness_m'] * 1e3:g} mm, seed {t['case']['seed']}): {err}")
+    files = {"spreading_csv": str(write_csv(inside(root, "spreading.csv"), ROW_COLUMNS,
+                                           [[r[c] for c in ROW_COLUMNS] for r in rows]))}
+    from .plots import write_window_report   # matplotlib: imported when the plots are drawn
+    files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
+                                     material_models={mat.key: mat}))
+    window = SpreadingWindow.model_validate(read_json(files["json"]))
     return SpreadingStudyRun(rows=rows, window=window, failed=failed, files=files,
                              wall_s=time.perf_counter() - t0, reused=out.reused)

@@ -24,8 +24,9 @@ import numpy as np
 from tqdm import tqdm
 
 from ...errors import InputError
-from ...io import (atomic_path, inside, load_npz, out_dir as make_out_dir, read_json, save_npz,
-                   write_json, write_text)
+from ...io import (atomic_path, claim_out_dir, inside, load_npz, read_json, save_npz, write_json,
+                   write_text)
+from ...limits import check as check_bound
 from ...materials import load_material
 from ...particles import ParticleState
 from .case import SpreadCase
@@ -60,6 +61,13 @@ def _species_psds(case: SpreadCase, dem: DemMaterial):
         psd = fit_psd(s.d10_um * 1e-6, s.d50_um * 1e-6, s.d90_um * 1e-6, tuple(case.psd_truncation))
         out.append(psd)
     return out
+
+
+def _body_count(estimate: float, species: str) -> float:
+    """The estimated number of bodies of a species, refused beyond the particles bound."""
+    check_bound("particles", estimate, f"pile of species {species}", f"{estimate:.3g} bodies",
+                "powder_mass_kg / dose_factor / bed size")
+    return estimate
 
 
 def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
@@ -100,7 +108,7 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
         if s.shape == "sphere":
             first = counted and k == sph[0]
             n = case.particles if first else \
-                max(1, int(round(mass_k / (s.density_kg_m3 * psd.mean_volume_m3()))))
+                max(1, int(round(_body_count(mass_k / (s.density_kg_m3 * psd.mean_volume_m3()), s.name))))
             d_s = psd.sample(n, rng)
             for d in d_s:
                 bodies.append((np.zeros((1, 3)), np.array([0.5 * d]), k, s.density_kg_m3))
@@ -108,6 +116,8 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
                 total = float(np.sum(np.pi / 6 * d_s**3)) * s.density_kg_m3 / s.mass_fraction
         else:
             df = s.fibre_diameter_um * 1e-6 * cg
+            length = cg * (6.0 / np.pi * psd.mean_volume_m3()) ** (1.0 / 3.0)   # a typical fibre
+            _body_count(mass_k / (s.density_kg_m3 * 0.25 * np.pi * df**2 * length), s.name)
             got = 0.0
             while got < mass_k:
                 L = float(psd.sample(1, rng)[0]) * cg
@@ -137,6 +147,55 @@ def _pile_length(bulk_volume_m3: float, width: float, radius: float, gap: float,
 
 
 # ----------------------------------------------------------------------------- set-up
+def phase_steps(case: SpreadCase, dt: float) -> tuple[int, int, int]:
+    """(settle, spread, final settle) step counts at time step dt, refused beyond the
+    dem_steps bound (pbfwindow.limits) before anything is allocated for them."""
+    n = (case.settle_time_s / dt, max(1.0, case.travel_m / case.speed_m_s / dt), case.final_settle_time_s / dt)
+    total = sum(n) if not case.max_steps else min(sum(n), case.max_steps)
+    check_bound("dem_steps", total, "time step (s)", dt,
+                f"{case.travel_m:g} m at {case.speed_m_s:g} m/s plus the settling")
+    return int(round(n[0])), max(1, int(round(n[1]))), int(round(n[2]))
+
+
+def _sphere_radii(case: SpreadCase, dem: DemMaterial, psds) -> tuple[float, float]:
+    """(smallest, largest) sphere radius the powder's size distributions allow."""
+    lo, hi = [], []
+    for s, p in zip(dem.species, psds):
+        if s.shape == "fibre":
+            r = 0.5 * s.fibre_diameter_um * 1e-6 * case.fibre_coarse_grain
+            lo.append(r)
+            hi.append(r)
+        else:
+            lo.append(0.5 * p.d_min_m)
+            hi.append(0.5 * p.d_max_m)
+    return min(lo), max(hi)
+
+
+def check_width(case: SpreadCase, dem: DemMaterial, psds) -> None:
+    """The periodic width must exceed the largest sphere with its neighbour skin, so that no
+    sphere reaches its own periodic image."""
+    rmin, rmax = _sphere_radii(case, dem, psds)
+    need = 2.0 * rmax + case.skin_fraction * rmin
+    if not case.bed_width_m > need:
+        raise InputError("bed_width_m", case.bed_width_m,
+                         f"must exceed {need:.3g} m: the periodic width must be wider than the largest "
+                         f"sphere (diameter {2 * rmax:.3g} m) with its neighbour skin")
+
+
+def check_cost(case: SpreadCase) -> SpreadCase:
+    """Refuse a case whose run would exceed the dem_steps bound, before any particle is made.
+
+    The time step is bounded from below by the Rayleigh time of the smallest sphere the
+    powder's size distributions allow (the run itself uses the smallest one it drew)."""
+    dem = load_dem(case.material, case.shear_modulus_Pa)
+    psds = _species_psds(case, dem)
+    check_width(case, dem, psds)
+    rho_min = min(s.density_kg_m3 for s in dem.species)
+    dt_r = rayleigh_time_step(_sphere_radii(case, dem, psds)[0], rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
+    phase_steps(case, case.time_step_s if case.time_step_s is not None else case.time_step_safety * dt_r)
+    return case
+
+
 @dataclass
 class Setup:
     case: SpreadCase
@@ -184,8 +243,9 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
     # draw fresh powder from (seed, pass)
     rng = np.random.default_rng(case.seed if layer_index == 1 else [case.seed, layer_index])
     W, L, R = case.bed_width_m, case.bed_length_m, case.roller_radius_m
-    bodies = make_powder(case, dem, rng)
     psds = _species_psds(case, dem)
+    check_width(case, dem, psds)
+    bodies = make_powder(case, dem, rng)
     # --- time step from the smallest sphere (Rayleigh) ---
     rmin = min(float(b[1].min()) for b in bodies)
     rho_min = min(dem.species[b[2]].density_kg_m3 for b in bodies)
@@ -208,6 +268,7 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
         dt = case.time_step_s
     else:
         dt = case.time_step_safety * dt_r
+    phase_steps(case, dt)   # the step count is bounded before the factory allocates anything
     # --- base ---
     pos_l, rad_l, rho_l, spec_l, cid_l, fix_l = [], [], [], [], [], []
     base_top = 0.0
@@ -236,7 +297,10 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
         k0, psd0 = base_psd
         if h <= psd0.d_min_m:
             raise InputError("base_thickness_m", h, f"must exceed the smallest diameter {psd0.d_min_m:.3g} m")
-        nbase = int(1.6 * 0.35 * (x_base[1] - x_base[0]) * W * h / psd0.mean_volume_m3()) + 1
+        nbase_est = 1.6 * 0.35 * (x_base[1] - x_base[0]) * W * h / psd0.mean_volume_m3()
+        check_bound("particles", nbase_est, "particle base", f"{nbase_est:.3g} particles",
+                    "bed_length_m x bed_width_m x base_thickness_m")
+        nbase = int(nbase_est) + 1
         d = psd0.sample(nbase, rng)
         d = d[d < h]
         bpos = deposit([(np.zeros((1, 3)), np.array([0.5 * x])) for x in d], x_base, W, rng,
@@ -384,8 +448,44 @@ def _case_hash(case: SpreadCase) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _arrays_digest(arrays: dict) -> str:
+    """A hash of every array (name, dtype, shape, bytes): a checkpoint is resumed only intact."""
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        if k == "digest":
+            continue
+        a = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _read_checkpoint(path, chash: str):
+    """(engine, run info) of an intact engine checkpoint of this case; else an InputError."""
+    d = load_npz(path, "engine checkpoint")
+    why = "it is damaged or was not written by this version"
+    try:
+        if str(d.get("digest", "")) != _arrays_digest(d):
+            raise ValueError("its arrays do not match their digest")
+        info = json.loads(str(d.pop("run_info")))
+        d.pop("digest")
+        if info["case_hash"] != chash:
+            raise InputError("--resume", str(path.parent), "the checkpoint belongs to a different case "
+                             "(rerun without --resume, with --overwrite, to start over)")
+        return Dem.from_arrays(d), info
+    except (KeyError, ValueError, TypeError, IndexError) as exc:
+        raise InputError("--resume", str(path), f"the checkpoint cannot be resumed: {why} ({exc}); "
+                         "rerun with --overwrite to start over") from None
+
+
 # ----------------------------------------------------------------------------- the run
-def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = True) -> SpreadResult:
+#: what a spreading run writes in its folder (removed when the folder is overwritten)
+SPREAD_RESULTS = ("layer.npz", "summary.json", "mid_spread.npz", "snapshots", "snapshots.pvd",
+                  "checkpoint.npz", "checkpoint_engine.npz", "lammps", "layers")
+
+
+def spread(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: bool = False,
+           progress: bool = True) -> SpreadResult:
     """Spread `case.layers` layers, each onto the previous ones; the result is the last.
 
     One layer: the run below, in out_dir.  Several: pass k runs in
@@ -394,23 +494,22 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
     lists every pass.
     """
     if case.layers == 1:
-        return _spread_pass(case, out_dir, resume=resume, progress=progress)
-    out = make_out_dir(out_dir)
+        return _spread_pass(case, out_dir, resume=resume, overwrite=overwrite, progress=progress)
+    chash = _case_hash(case)
+    out, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SPREAD_RESULTS, command="spread")
     one = case.model_copy(update={"layers": 1})
-    prior, passes, res = None, [], None
+    prior, passes = None, []
     for k in range(1, case.layers + 1):
-        sub = inside(out, f"layers/layer_{k:02d}")
-        done = sub / "layer.npz"
-        if done.is_file() and resume:
-            st = ParticleState.load(done)
-            if st.complete and st.meta.get("pass_hash") == _case_hash(case) + f"-{k}":
-                prior = st
-                passes.append({"layer_index": k, "dir": f"layers/layer_{k:02d}"})
-                continue
-        res = _spread_pass(one, sub, resume=resume, progress=progress, prior=prior, layer_index=k,
-                           pass_hash=_case_hash(case) + f"-{k}")
-        prior = res.layer
-        passes.append({"layer_index": k, "dir": f"layers/layer_{k:02d}"})
+        sub, pass_hash = f"layers/layer_{k:02d}", f"{chash}-{k}"
+        done = inside(out, sub + "/layer.npz")
+        st = ParticleState.load(done) if resume and done.is_file() else None
+        if st is not None and st.complete and st.meta.get("pass_hash") == pass_hash:
+            prior = st
+        else:
+            prior = _spread_pass(one, inside(out, sub), resume=resume, overwrite=overwrite,
+                                 progress=progress, prior=prior, layer_index=k,
+                                 pass_hash=pass_hash).layer
+        passes.append({"layer_index": k, "dir": sub})
     prior.save(inside(out, "layer.npz"))
     summary = dict(read_json(inside(out, passes[-1]["dir"] + "/summary.json")),
                    layers=case.layers, passes=passes, case=case.model_dump())
@@ -418,29 +517,27 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
     return SpreadResult(out, prior, summary)
 
 
-def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = True,
-                 prior: ParticleState | None = None, layer_index: int = 1,
+def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: bool = False,
+                 progress: bool = True, prior: ParticleState | None = None, layer_index: int = 1,
                  pass_hash: str | None = None) -> SpreadResult:
     """Run factory -> settle -> spread -> settle and write the results into out_dir.
 
     Writes layer.npz (ParticleState, complete=True unless stopped by max_steps),
     summary.json, mid_spread.npz (velocities around the roller at mid-spread),
     snapshots/*.vtu + snapshots.pvd, checkpoint.npz + checkpoint_engine.npz.
-    `resume=True` continues from the checkpoint to the same result.
+    `resume=True` continues from the checkpoint to the same result.  The folder belongs to
+    one case (io.claim_out_dir): another case's folder is refused unless `overwrite`, which
+    clears it first.  snapshots = 0 writes no VTU at all.
     """
-    out = make_out_dir(out_dir)
+    chash = pass_hash or _case_hash(case)
+    out, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SPREAD_RESULTS, command="spread")
     ck_state, ck_eng = inside(out, "checkpoint.npz"), inside(out, "checkpoint_engine.npz")
     snapdir = inside(out, "snapshots")
-    chash = pass_hash or _case_hash(case)
     t_wall0 = time.perf_counter()
     prev_wall = 0.0
     snaps: list = []
     if resume and ck_eng.is_file():
-        d = load_npz(ck_eng, "engine checkpoint")
-        info = json.loads(str(d.pop("run_info")))
-        if info["case_hash"] != chash:
-            raise InputError("--resume", str(out), "the checkpoint belongs to a different case")
-        eng = Dem.from_arrays(d)
+        eng, info = _read_checkpoint(ck_eng, chash)
         dem = load_dem(case.material, case.shear_modulus_Pa)
         setup = Setup(case, dem, eng.par, eng.dt, info["rayleigh_s"], info["base_top"],
                       info["roller_z"], info["pile_length"], eng)
@@ -450,10 +547,8 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, progress: b
         setup = build_setup(case, prior=prior, layer_index=layer_index)
         eng = setup.engine
     dt = setup.dt
-    n_settle = int(round(case.settle_time_s / dt))
+    n_settle, n_spread, n_final = phase_steps(case, dt)
     travel = case.travel_m
-    n_spread = max(1, int(round(travel / case.speed_m_s / dt)))
-    n_final = int(round(case.final_settle_time_s / dt))
     n_total = n_settle + n_spread + n_final
     stop_at = min(n_total, case.max_steps) if case.max_steps else n_total
     events = {n_settle, n_settle + n_spread, n_total, stop_at, n_settle + n_spread // 2}
@@ -462,8 +557,9 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, progress: b
             events.add(n_settle + (n_spread * k) // case.snapshots)
     snap_steps = {n_settle + (n_spread * k) // case.snapshots for k in range(1, case.snapshots + 1)} \
         if case.snapshots else set()
-    snap_steps |= {0, n_settle, n_total}
-    events |= set(range(case.checkpoint_interval_steps, n_total, case.checkpoint_interval_steps))
+    if case.snapshots:
+        snap_steps |= {0, n_settle, n_total}
+    events |= set(range(case.checkpoint_interval_steps, stop_at, case.checkpoint_interval_steps))
     events = sorted(e for e in events if e <= stop_at)
 
     def set_walls(k):
@@ -536,6 +632,7 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, progress: b
                 _state(setup, complete=False, meta={"stage": "checkpoint"}).save(ck_state)
                 arr = eng.state_arrays()
                 arr["run_info"] = np.array(json.dumps(info))
+                arr["digest"] = np.array(_arrays_digest(arr))
                 save_npz(ck_eng, **arr)
     finally:
         if bar is not None:
