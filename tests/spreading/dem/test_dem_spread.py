@@ -82,9 +82,9 @@ def test_resume_continues_to_the_same_result(tmp_path):
     assert np.array_equal(res.layer.velocity_m_s, full.layer.velocity_m_s)
 
 
-def test_bad_input_names_value_and_limit():
+def test_bad_input_names_value_and_limit(tmp_path):
     with pytest.raises(InputError, match="layer_thickness_m"):
-        spread(SpreadCase.build(layer_thickness_m=10e-6, **SMALL), "/nonexistent/never", progress=False)
+        spread(SpreadCase.build(layer_thickness_m=10e-6, **SMALL), tmp_path / "never", progress=False)
     with pytest.raises(InputError, match="Rayleigh limit"):
         from pbfwindow.spreading.dem.spread import build_setup
         build_setup(SpreadCase.build(time_step_s=1e-5, **SMALL))
