@@ -134,11 +134,15 @@ def test_blow_up_is_retried_at_half_the_step_then_reported(tmp_path, monkeypatch
 
 
 def test_study_tasks_fill_in_the_study_bed_dose_and_blend_coarse_graining(tmp_path):
-    from pbfwindow.spreading.study import DEFAULT_DOSE_FACTOR, STUDY_BED, STUDY_FIBRE_COARSE_GRAIN, study_tasks
+    from pbfwindow.spreading.study import (DEFAULT_DOSE_FACTOR, STUDY_BED, STUDY_FIBRE_COARSE_GRAIN,
+                                           STUDY_SHEAR_MODULUS_PA, study_tasks)
     peek = study_tasks("peek", [(0.2, 0.12)], 2, None, tmp_path)
     assert len(peek) == 2 and [t["case"]["seed"] for t in peek] == [0, 1]
     c = peek[0]["case"]
     assert c["dose_factor"] == DEFAULT_DOSE_FACTOR and "fibre_coarse_grain" not in c
+    assert c["shear_modulus_Pa"] == STUDY_SHEAR_MODULUS_PA < 1e8     # PEEK's [dem] has 1e8
+    soft = study_tasks("peek", [(0.2, 0.12)], 1, {"shear_modulus_Pa": 1e7}, tmp_path)[0]["case"]
+    assert soft["shear_modulus_Pa"] == 1e7                           # the user's modulus wins
     assert all(c[k] == v for k, v in STUDY_BED.items())
     cf = study_tasks("peek-cf30", [(0.2, 0.12)], 1, {"bed_width_m": 0.4e-3, "particles": 500}, tmp_path)[0]["case"]
     assert cf["fibre_coarse_grain"] == STUDY_FIBRE_COARSE_GRAIN and cf["bed_width_m"] == 0.4e-3

@@ -42,6 +42,11 @@ DEFAULT_DOSE_FACTOR = 1.5
 #: design x 3 seeds fits in an hour on 2 cores; a wider bed goes to LAMMPS
 STUDY_BED = {"bed_length_m": 1.2e-3, "bed_width_m": 0.3e-3, "settle_time_s": 0.5e-3,
              "final_settle_time_s": 0.1e-3, "snapshots": 0}
+#: the study's DEM shear modulus ceiling: a material whose [dem] modulus is higher runs the
+#: study at this one.  The layer converged in G (PEEK, t = 0.12 mm, u = 0.2 m/s, 3 seeds on
+#: the study bed: density 0.538 +- 0.018 g/cm3 at 3e7 Pa against 0.538 +- 0.004 at 1e8,
+#: packing 0.414 vs 0.414, Sq 32.4 vs 31.8 um, docs/dem.md), and dt ~ G^-1/2 makes it 1.8x cheaper
+STUDY_SHEAR_MODULUS_PA = 3e7
 #: blends: fibres coarse-grained 3x (docs/dem.md: a physical 30 wt% blend costs ~100x
 #: PEEK, c = 3 about 2x on the study bed); SpreadCase itself stays physical (c = 1)
 STUDY_FIBRE_COARSE_GRAIN = 3.0
@@ -201,6 +206,9 @@ def study_cases(material: str, points, seeds: int, case: dict | None) -> list[di
         base.setdefault("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN)
     if not {"particles", "powder_mass_kg", "dose_factor"} & set(base):
         base["dose_factor"] = DEFAULT_DOSE_FACTOR
+    if base.get("shear_modulus_Pa") is None and \
+            dem.params.load_dem(material).shear_modulus_Pa > STUDY_SHEAR_MODULUS_PA:
+        base["shear_modulus_Pa"] = STUDY_SHEAR_MODULUS_PA
     material = str(material)
     cases = []
     for u, t in points:
