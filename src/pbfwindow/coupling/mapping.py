@@ -144,8 +144,12 @@ def layer_spheres(state: ParticleState) -> np.ndarray:
 
 def solid_fraction_field(state: ParticleState, mesh: Mesh, reference_solid_fraction: float, *,
                          smoothing_m: float | None = None, x_window_m: tuple[float, float] | None = None,
-                         x_centre_m: float | None = None) -> BedField:
+                         x_centre_m: float | None = None, solid_fraction_scale: float = 1.0) -> BedField:
     """The layer of `state` as a solid-fraction field on `mesh` (see the module doc).
+
+    solid_fraction_scale: the layer's solid volume counts this many times (the hand-off
+    relative to the calibration's state, pbfwindow.coupling.handoff: 1 while the reference
+    density is the tap density).
 
     x_window_m: DEM x range to map (default the layer's central region);
     x_centre_m: thermal x where the window's centre goes (default the middle of the mesh,
@@ -196,6 +200,7 @@ def solid_fraction_field(state: ParticleState, mesh: Mesh, reference_solid_fract
     _scatter(np.ascontiguousarray(xs), np.ascontiguousarray(pos[:, 1]), np.ascontiguousarray(zs),
              np.ascontiguousarray(rad), np.ascontiguousarray(x[ia:ib + 1]), mesh.y, mesh.z,
              sigma, W, vol)
+    vol *= require_positive("solid_fraction_scale", solid_fraction_scale)
     hx, hy, hz = np.diff(x), np.diff(mesh.y), np.diff(mesh.z)
     ve = hx[ia:ib, None, None] * hy[None, :, None] * hz[None, None, :]
     below = np.clip((mesh.z[1:] - np.maximum(mesh.z[:-1], t)) / hz, 0.0, 1.0)  # part of interval below t
@@ -228,14 +233,16 @@ class LayerBed:
     smoothing_m: float | None = None   # mapping smoothing length; None: the layer's D50
     source: str = ""                   # the path as the user gave it (sinter.json "layer_state")
     layer_thickness_m: float = 0.0     # the layer's roller gap
+    solid_fraction_scale: float = 1.0  # the hand-off's scale (pbfwindow.coupling.handoff)
 
     @classmethod
-    def load(cls, path, smoothing_m: float | None = None) -> "LayerBed":
+    def load(cls, path, smoothing_m: float | None = None, solid_fraction_scale: float = 1.0) -> "LayerBed":
         """Check the file (a finished layer) and the smoothing length before any track runs."""
         resolved = str(Path(path).resolve())
         state = ParticleState.load(resolved)
         sm = None if smoothing_m is None else float(require_positive("smoothing (m)", smoothing_m))
-        return cls(resolved, sm, str(path), float(state.layer_thickness_m))
+        scale = float(require_positive("solid_fraction_scale", solid_fraction_scale))
+        return cls(resolved, sm, str(path), float(state.layer_thickness_m), scale)
 
     @property
     def key(self) -> dict:
@@ -243,19 +250,24 @@ class LayerBed:
         key = {"layer_state_path": self.path}
         if self.smoothing_m is not None:
             key["smoothing_m"] = self.smoothing_m
+        if self.solid_fraction_scale != 1.0:
+            key["solid_fraction_scale"] = self.solid_fraction_scale
         return key
 
     def __call__(self, mesh: Mesh, props: BedProperties) -> BedField:
         state = ParticleState.load(self.path)
-        return solid_fraction_field(state, mesh, 1.0 - props.porosity, smoothing_m=self.smoothing_m)
+        return solid_fraction_field(state, mesh, 1.0 - props.porosity, smoothing_m=self.smoothing_m,
+                                    solid_fraction_scale=self.solid_fraction_scale)
 
 
-def sinter_on_layer(material, layer, *, smoothing_m: float | None = None, settings=None, **run) -> dict:
+def sinter_on_layer(material, layer, *, smoothing_m: float | None = None, settings=None,
+                    solid_fraction_scale: float = 1.0, **run) -> dict:
     """`run_sinter` on a spread layer (particle state .npz) mapped onto every track's mesh.
 
-    The layer's own thickness replaces settings.layer_thickness_m; `run` goes to run_sinter.
+    The layer's own thickness replaces settings.layer_thickness_m; solid_fraction_scale:
+    the hand-off's (pbfwindow.coupling.handoff.hand_off); `run` goes to run_sinter.
     """
-    bed = LayerBed.load(layer, smoothing_m)
+    bed = LayerBed.load(layer, smoothing_m, solid_fraction_scale)
     s = settings or SinteringSettings()
     s = SinteringSettings(**dict(s.model_dump(), layer_thickness_m=bed.layer_thickness_m))
     return run_sinter(material, settings=s, bed=bed, **run)

@@ -98,11 +98,23 @@ class Powder(BaseModel):
 
 
 class Optics(BaseModel):
-    """Laser absorption of the powder bed (METHOD 3.2): calibrated, not published."""
+    """Laser absorption of the powder bed (METHOD 3.2): calibrated, not published.
+
+    spot_radius_factor: the source's effective Gaussian radius over the nominal one
+    (Phi / 2): a source-SHAPE parameter only, E_P keeps the nominal Phi (METHOD 4).
+    The state the calibration was made in (all optional, written by `pbfwindow
+    calibrate`): reference_porosity (the bed's porosity; the attenuation belongs to
+    that solid fraction, see pbfwindow.coupling.handoff), layer_thickness_m and the
+    fine mesh spacings mesh_m (dx, dy, dz) it was fitted on.
+    """
 
     model_config = ConfigDict(extra="forbid")
     attenuation_per_m: Positive
     absorptivity: float = Field(gt=0.0, le=2.0)
+    spot_radius_factor: float = Field(1.0, gt=0.2, le=3.0)
+    reference_porosity: Optional[float] = Field(None, ge=0.0, lt=1.0)
+    layer_thickness_m: Optional[Positive] = None
+    mesh_m: Optional[tuple[Positive, Positive, Positive]] = None
     calibration_note: str = ""
 
 
@@ -134,10 +146,13 @@ class Material(BaseModel):
         """Stable sintering region: melt end .. decomposition onset (METHOD 1.3)."""
         return (self.thermal.melt_end_C, self.thermal.decomposition_C)
 
-    def with_optics(self, attenuation_per_m: float, absorptivity: float, note: str = "") -> "Material":
+    def with_optics(self, attenuation_per_m: float, absorptivity: float, note: str = "",
+                    **state) -> "Material":
+        """Same material with these optics; state: the other Optics fields (spot_radius_factor,
+        reference_porosity, layer_thickness_m, mesh_m)."""
         return self.model_copy(update={"optics": Optics(attenuation_per_m=attenuation_per_m,
                                                           absorptivity=absorptivity,
-                                                          calibration_note=note)})
+                                                          calibration_note=note, **state)})
 
     def with_porosity(self, porosity: float) -> "Material":
         """Same material with the powder porosity set (e.g. measured by the DEM layer)."""

@@ -1,27 +1,46 @@
-"""Calibrate the powder's attenuation beta (and absorptivity A) on reference melt pools.
+"""Calibrate the powder's optics on reference melt pools (METHOD 1.3, 3.2).
 
-Least squares on relative residuals of width, depth and peak temperature RISE
-above the preheat (so that the three figures weigh alike), over log(beta) and
-log(A) (both positive).  The HAZ is reported but not fitted: it depends on the
-outer threshold each source chose.  A calibrated A is an effective factor that
-also absorbs the uncertainty of c_p(T) near the melt (METHOD 1.3): a warning is
-given when it leaves [0.5, 1].
+Parameters (all positive, fitted as logarithms): the attenuation beta, the source's
+effective spot radius r_eff = spot_radius_factor x Phi / 2 (a source-SHAPE parameter:
+E_P keeps the nominal Phi) and the absorptivity A.  `fit` names the ones fitted; the
+others stay at their start values.
+
+Least squares on relative residuals of width, depth and peak temperature RISE above
+the preheat (so that the three figures weigh alike).  The HAZ is reported but not
+fitted: it depends on the outer threshold each source chose.
+
+* Fixed mesh layout: the fine window of a track's mesh depends on the beam (spot
+  footprint, optical depth), so every evaluation of one fit pass uses the node
+  positions of its start point; otherwise the objective jumps where a node appears.  A
+  second pass starts from the first one's result on that result's layout, and the
+  residuals reported are those of the mesh `sinter` builds for the fitted optics.
+* Uncertainty: the covariance of the log-parameters is s^2 (J^T J)^-1 with J the
+  Jacobian at the optimum and s^2 = sum r^2 / (m - n) the residual variance, so a
+  parameter's SD is relative; the correlation matrix comes with it.
+* A calibrated A is an effective factor that also absorbs the uncertainty of c_p(T)
+  near the melt (METHOD 1.3): a warning is given when it exceeds 1 (or drops below 0.5).
 """
 
 from __future__ import annotations
 
 import warnings
-
 import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import InputError
 from ..io import read_csv
 from ..materials import Material, load_material
-from .track import SinteringSettings, simulate_track
+from ..schema import Number, Record
 from .thermal import BedProperties
+from .track import SinteringSettings, beam_of, simulate_track
 
 REFERENCE_COLUMNS = ["power_W", "speed_mm_s", "width_mm", "depth_mm", "peak_temperature_C"]
+#: The parameters a calibration can fit, in the order of the parameter vector.
+PARAMETERS = ("attenuation", "spot_radius", "absorptivity")
+#: Bounds of the fitted parameters (beta in 1/m, spot_radius_factor, A).
+BOUNDS = {"attenuation": (500.0, 1e5), "spot_radius": (0.4, 2.0), "absorptivity": (0.2, 2.0)}
+#: The physical range of A; a fitted A outside it is warned about.
+ABSORPTIVITY_RANGE = (0.5, 1.0)
 
 
 def read_reference(path) -> list[dict]:
@@ -33,11 +52,71 @@ def read_reference(path) -> list[dict]:
     return rows
 
 
-def calibrate(reference: list[dict], material: Material | str = "peek", *, fit_absorptivity: bool = False,
+class CalibrationRow(Record):
+    """One reference row: the model's melt pool beside the reference, and the relative residuals
+    (the peak temperature's relative to its rise above the preheat)."""
+
+    _omit_if_none = frozenset({"haz_ref_mm", "haz_rel_error"})
+    power_W: Number(gt=0)
+    speed_mm_s: Number(gt=0)
+    width_mm: Number(ge=0)
+    width_ref_mm: Number(gt=0)
+    depth_mm: Number(ge=0)
+    depth_ref_mm: Number(gt=0)
+    peak_temperature_C: Number()
+    peak_temperature_ref_C: Number()
+    haz_mm: Number(ge=0)
+    haz_ref_mm: Number(gt=0, optional=True) = None
+    width_rel_error: Number()
+    depth_rel_error: Number()
+    peak_rise_rel_error: Number()
+    haz_rel_error: Number(optional=True) = None
+
+
+class Calibration(Record):
+    """calibration.json: the fitted optics, their uncertainty, the residuals and the state
+    (mesh, porosity, layer thickness) the fit was made in."""
+
+    material: str
+    attenuation_per_m: Number(gt=0)
+    absorptivity: Number(gt=0)
+    spot_radius_factor: Number(gt=0)
+    spot_radius_mm: Number(gt=0)             # effective Gaussian radius r_eff of the source
+    nominal_spot_diameter_mm: Number(gt=0)   # Phi: what E_P uses
+    penetration_depth_mm: Number(gt=0)
+    fitted: list[str]
+    relative_sd: dict[str, float]            # SD of each fitted parameter over its value
+    correlation: list[list[float]]           # between the fitted parameters, in `fitted` order
+    rms_relative_residual: Number(ge=0)
+    max_abs_residual: dict[str, float]       # width, depth, peak_rise, haz (when the rows have it)
+    model_evaluations: int
+    mesh_m: tuple[float, float, float]
+    reference_porosity: Number(ge=0, lt=1)
+    layer_thickness_m: Number(gt=0)
+    settings: dict
+    rows: list[CalibrationRow]
+    warning: str = ""
+
+
+def _check_fit(fit) -> tuple[str, ...]:
+    fit = tuple(fit)
+    bad = [f for f in fit if f not in PARAMETERS]
+    if bad or not fit or len(set(fit)) != len(fit):
+        raise InputError("fit", list(fit), f"must be distinct names among {list(PARAMETERS)}")
+    return tuple(p for p in PARAMETERS if p in fit)
+
+
+def calibrate(reference: list[dict], material: Material | str = "peek", *,
+              fit=("attenuation", "spot_radius", "absorptivity"),
               settings: SinteringSettings | None = None, beta0_per_m: float = 8000.0,
-              absorptivity0: float = 1.0, xtol: float = 1e-6) -> dict:
-    """Fit beta (and A) to reference rows; xtol is the relative tolerance on the parameters."""
+              spot_radius_factor0: float = 1.0, absorptivity0: float = 1.0, xtol: float = 1e-6,
+              passes: int = 2) -> Calibration:
+    """Fit the parameters named in `fit` to reference rows (see the module doc).
+
+    xtol: the relative tolerance on the parameters; passes: fit passes, each on the
+    mesh layout of its start point (see the module doc)."""
     material = load_material(material) if isinstance(material, str) else material
+    fit = _check_fit(fit)
     s = settings or SinteringSettings()
     preheat = material.powder.preheat_C if s.preheat_C is None else s.preheat_C
     props = BedProperties.from_material(material, porosity=s.porosity)
@@ -45,60 +124,125 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *, fit_a
         if not r["peak_temperature_C"] > preheat:
             raise InputError(f"reference row {i} peak_temperature_C", r["peak_temperature_C"],
                              f"must exceed the preheat {preheat} C")
-    evals = []
+    start = {"attenuation": beta0_per_m, "spot_radius": spot_radius_factor0, "absorptivity": absorptivity0}
+    for k, v in start.items():
+        lo, hi = BOUNDS[k]
+        if not lo < v < hi:
+            raise InputError(f"start value of {k}", v, f"must lie in ({lo:g}, {hi:g})")
+    evals = [0]
 
-    def model(params):
-        beta = float(np.exp(params[0]))
-        A = float(np.exp(params[1])) if fit_absorptivity else absorptivity0
+    def values(x) -> dict:
+        out = dict(start)
+        out.update({k: float(np.exp(v)) for k, v in zip(fit, x)})
+        return out
+
+    def layout_of(p: dict):
+        beam = beam_of(material, s, p["attenuation"], p["absorptivity"], p["spot_radius"])
+        return (beam.spot_radius_m, beam.attenuation_per_m)
+
+    def model(p: dict, layout):
         out = []
         for r in reference:
-            mp, _ = simulate_track(material, r["power_W"], r["speed_mm_s"], s,
-                                   attenuation_per_m=beta, absorptivity=A, props=props)
+            mp, _ = simulate_track(material, r["power_W"], r["speed_mm_s"], s, attenuation_per_m=p["attenuation"],
+                                   absorptivity=p["absorptivity"], spot_radius_factor=p["spot_radius"],
+                                   props=props, mesh_layout=layout)
             out.append((mp.width_m * 1e3, mp.depth_m * 1e3, mp.peak_temperature_C, mp.haz_m * 1e3))
-        evals.append(1)
-        return beta, A, out
+        evals[0] += 1
+        return out
 
-    def residuals(params):
-        _, _, out = model(params)
+    def residuals_of(out):
         res = []
         for r, (w, d, T, _) in zip(reference, out):
             res += [(w - r["width_mm"]) / r["width_mm"], (d - r["depth_mm"]) / r["depth_mm"],
                     (T - r["peak_temperature_C"]) / (r["peak_temperature_C"] - preheat)]
         return np.asarray(res)
 
-    x0 = [np.log(beta0_per_m)] + ([np.log(absorptivity0)] if fit_absorptivity else [])
-    sol = least_squares(residuals, x0, x_scale=1.0, diff_step=1e-3, xtol=xtol, ftol=1e-3 * xtol ** 2)
-    beta, A, out = model(sol.x)
+    x = np.log([start[k] for k in fit])
+    lo = np.log([BOUNDS[k][0] for k in fit])
+    hi = np.log([BOUNDS[k][1] for k in fit])
+    for _ in range(max(1, int(passes))):
+        layout = layout_of(values(x))
+        sol = least_squares(lambda xx: residuals_of(model(values(xx), layout)), x, bounds=(lo, hi),
+                            x_scale=1.0, diff_step=1e-3, xtol=xtol, ftol=1e-3 * xtol ** 2)
+        x = sol.x
+    p = values(x)
+    out = model(p, None)          # on the mesh `sinter` builds for these optics
+    res = residuals_of(out)
+    m, n = len(res), len(fit)
+    J = sol.jac
+    s2 = float(np.sum(sol.fun ** 2)) / max(m - n, 1)
+    try:
+        cov = s2 * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        cov = np.full((n, n), np.inf)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
     rows = []
     for r, (w, d, T, haz) in zip(reference, out):
-        row = {"power_W": r["power_W"], "speed_mm_s": r["speed_mm_s"],
-               "width_mm": w, "width_ref_mm": r["width_mm"],
-               "depth_mm": d, "depth_ref_mm": r["depth_mm"],
-               "peak_temperature_C": T, "peak_temperature_ref_C": r["peak_temperature_C"],
-               "haz_mm": haz, "haz_ref_mm": r.get("haz_mm")}
-        row["width_rel_error"] = (w - r["width_mm"]) / r["width_mm"]
-        row["depth_rel_error"] = (d - r["depth_mm"]) / r["depth_mm"]
-        row["peak_rise_rel_error"] = (T - r["peak_temperature_C"]) / (r["peak_temperature_C"] - preheat)
-        rows.append(row)
+        href = r.get("haz_mm")
+        rows.append(CalibrationRow(
+            power_W=r["power_W"], speed_mm_s=r["speed_mm_s"], width_mm=w, width_ref_mm=r["width_mm"],
+            depth_mm=d, depth_ref_mm=r["depth_mm"], peak_temperature_C=T,
+            peak_temperature_ref_C=r["peak_temperature_C"], haz_mm=haz, haz_ref_mm=href,
+            width_rel_error=(w - r["width_mm"]) / r["width_mm"], depth_rel_error=(d - r["depth_mm"]) / r["depth_mm"],
+            peak_rise_rel_error=(T - r["peak_temperature_C"]) / (r["peak_temperature_C"] - preheat),
+            haz_rel_error=None if href is None else (haz - href) / href))
+    worst = {k: max(abs(getattr(r, f"{k}_rel_error")) for r in rows) for k in ("width", "depth", "peak_rise")}
+    if all(r.haz_rel_error is not None for r in rows):
+        worst["haz"] = max(abs(r.haz_rel_error) for r in rows)
+    A = p["absorptivity"]
     warn = ""
-    if fit_absorptivity and not 0.5 <= A <= 1.0:
-        warn = (f"calibrated absorptivity A = {A:.3f} lies outside the physical range [0.5, 1]: "
-                "it is an effective factor that also absorbs model error (e.g. c_p near the melt)")
+    if "absorptivity" in fit and not ABSORPTIVITY_RANGE[0] <= A <= ABSORPTIVITY_RANGE[1]:
+        warn = (f"calibrated absorptivity A = {A:.3f} lies outside the physical range "
+                f"[{ABSORPTIVITY_RANGE[0]:g}, {ABSORPTIVITY_RANGE[1]:g}]: it is an effective factor that also "
+                "absorbs model error (e.g. c_p near the melt)")
         warnings.warn(warn, stacklevel=2)
-    return {"material": material.key, "attenuation_per_m": beta, "absorptivity": A,
-            "fit_absorptivity": fit_absorptivity, "penetration_depth_mm": 1e3 / beta,
-            "rms_relative_residual": float(np.sqrt(np.mean(sol.fun ** 2))),
-            "model_evaluations": len(evals), "settings": s.model_dump(), "rows": rows, "warning": warn}
+    names = list(fit)
+    return Calibration(
+        material=material.key, attenuation_per_m=p["attenuation"], absorptivity=A,
+        spot_radius_factor=p["spot_radius"], spot_radius_mm=p["spot_radius"] * s.spot_radius_m * 1e3,
+        nominal_spot_diameter_mm=s.spot_diameter_mm, penetration_depth_mm=1e3 / p["attenuation"],
+        fitted=names, relative_sd={k: float(v) for k, v in zip(names, sd)},
+        correlation=[[float(c) for c in row] for row in np.nan_to_num(corr, nan=0.0)],
+        rms_relative_residual=float(np.sqrt(np.mean(res ** 2))), max_abs_residual=worst,
+        model_evaluations=evals[0], mesh_m=tuple(s.mesh), reference_porosity=props.porosity,
+        layer_thickness_m=s.layer_thickness_m, settings=s.model_dump(), rows=rows, warning=warn)
 
 
-def apply_calibration(material: Material, calibration: dict) -> Material:
-    """The material with the optics of a calibration.json."""
+def apply_calibration(material: Material, calibration: dict | Calibration) -> Material:
+    """The material with the optics of a calibration (calibration.json as a dict, or a Calibration).
+
+    A file from before the source radius and the calibration state were recorded gives
+    spot_radius_factor 1 and no reference state (no off-mesh warning, no porosity scaling)."""
+    cal = calibration.model_dump() if isinstance(calibration, Calibration) else calibration
     try:
-        beta = float(calibration["attenuation_per_m"])
-        A = float(calibration["absorptivity"])
-    except (KeyError, TypeError, ValueError):
+        beta = float(cal["attenuation_per_m"])
+        A = float(cal["absorptivity"])
+        k = float(cal.get("spot_radius_factor", 1.0))
+    except (KeyError, TypeError, ValueError, AttributeError):
         raise InputError("calibration file", "attenuation_per_m/absorptivity",
                          "must hold numeric 'attenuation_per_m' and 'absorptivity'") from None
-    if not beta > 0 or not A > 0:
-        raise InputError("calibration", (beta, A), "attenuation and absorptivity must be > 0")
-    return material.with_optics(beta, A, note=f"from calibration file ({calibration.get('material', '?')})")
+    if not beta > 0 or not A > 0 or not k > 0:
+        raise InputError("calibration", (beta, A, k), "attenuation, absorptivity and spot_radius_factor must be > 0")
+    state = {key: cal.get(key) for key in ("reference_porosity", "layer_thickness_m", "mesh_m")}
+    if state["mesh_m"] is not None:
+        state["mesh_m"] = tuple(float(v) for v in state["mesh_m"])
+    return material.with_optics(beta, A, note=f"from calibration file ({cal.get('material', '?')})",
+                                spot_radius_factor=k, **state)
+
+
+def residual_table(cal: Calibration) -> str:
+    """The residuals as a Markdown table (percent; peak temperature as a share of its rise)."""
+    head = ("| P (W) | v (mm/s) | w (mm) model / ref | d (mm) model / ref | T_max (C) model / ref "
+            "| HAZ (mm) model / ref | w | d | T rise | HAZ |\n|---|---|---|---|---|---|---|---|---|---|\n")
+    lines = []
+    for r in cal.rows:
+        haz_ref = "—" if r.haz_ref_mm is None else f"{r.haz_ref_mm:.3f}"
+        haz_err = "—" if r.haz_rel_error is None else f"{100 * r.haz_rel_error:+.1f} %"
+        lines.append(f"| {r.power_W:g} | {r.speed_mm_s:g} | {r.width_mm:.3f} / {r.width_ref_mm:.3f} "
+                     f"| {r.depth_mm:.3f} / {r.depth_ref_mm:.3f} | {r.peak_temperature_C:.1f} / "
+                     f"{r.peak_temperature_ref_C:.1f} | {r.haz_mm:.3f} / {haz_ref} "
+                     f"| {100 * r.width_rel_error:+.1f} % | {100 * r.depth_rel_error:+.1f} % "
+                     f"| {100 * r.peak_rise_rel_error:+.1f} % | {haz_err} |")
+    return head + "\n".join(lines) + "\n"

@@ -15,6 +15,7 @@ hands its result to pbfwindow.sintering.mechanics.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Mapping
 from functools import partial
 from pathlib import Path
@@ -43,6 +44,10 @@ DEFAULT_POINTS = [(8, 4000), (8, 3000), (12, 3000), (20, 4000), (16, 3000), (20,
                   (32, 4000), (20, 2000), (25, 2000), (16, 1000)]
 
 
+#: The default fine mesh of `sinter`, and the one the shipped calibrations are fitted on.
+DEFAULT_MESH = "converged"
+
+
 def parse_mesh(spec) -> tuple[float, float, float]:
     """'reference', 'converged' or 'dx,dy,dz' in mm -> spacings in metres."""
     if isinstance(spec, (tuple, list)):
@@ -65,7 +70,7 @@ class SinteringSettings(Record):
     """The settings of a track and of a sweep: layer, mesh, spot, track, bed and time stepping."""
 
     layer_thickness_m: Number(gt=0) = Field(0.13e-3, title="layer thickness (m)")
-    mesh: Annotated[tuple[float, float, float], BeforeValidator(parse_mesh)] = MESH_PRESETS["reference"]
+    mesh: Annotated[tuple[float, float, float], BeforeValidator(parse_mesh)] = MESH_PRESETS[DEFAULT_MESH]
     spot_radius_m: Number(gt=0) = Field(laser.spot_radius_m(laser.SPOT_DIAMETER_MM), title="spot radius (m)")
     track_length_m: Number(gt=0) = Field(2.4e-3, title="track length (m)")
     porosity: Number(ge=0, lt=1, optional=True) = None     # None: from the material's tap density
@@ -80,26 +85,70 @@ class SinteringSettings(Record):
         return laser.spot_diameter_mm(self.spot_radius_m)
 
 
-def beam_of(material: Material, settings: SinteringSettings, attenuation_per_m=None, absorptivity=None) -> Beam:
+def beam_of(material: Material, settings: SinteringSettings, attenuation_per_m=None, absorptivity=None,
+            spot_radius_factor=None, porosity: float | None = None) -> Beam:
+    """The laser source of a track: the material's calibrated optics on the settings' spot.
+
+    Source radius: the nominal spot radius (settings) times the calibrated
+    spot_radius_factor; E_P always uses the nominal spot (settings.spot_diameter_mm).
+    Attenuation: Beer-Lambert extinction is the particles' projected area per volume,
+    proportional to the solid fraction, so a calibrated beta that records its reference
+    porosity is scaled by (1 - porosity) / (1 - reference_porosity) on a bed of another
+    porosity (porosity: the bed's; None: settings.porosity, else the material's).  The
+    same law maps a heterogeneous bed (docs/mapping.md).  Explicit arguments are used as given.
+    """
     if material.optics is None and attenuation_per_m is None:
         raise InputError("material optics", material.key,
                          "has no calibrated attenuation; run `pbfwindow calibrate` and pass --calibration")
-    beta = attenuation_per_m if attenuation_per_m is not None else material.optics.attenuation_per_m
-    A = absorptivity if absorptivity is not None else material.optics.absorptivity
-    return Beam(settings.spot_radius_m, float(beta), float(A))
+    o = material.optics
+    if attenuation_per_m is not None:
+        beta = float(attenuation_per_m)
+    else:
+        beta = o.attenuation_per_m
+        if o.reference_porosity is not None:
+            p = porosity if porosity is not None else (
+                settings.porosity if settings.porosity is not None else material.porosity)
+            beta *= (1.0 - p) / (1.0 - o.reference_porosity)
+    A = absorptivity if absorptivity is not None else o.absorptivity
+    k = spot_radius_factor if spot_radius_factor is not None else (o.spot_radius_factor if o else 1.0)
+    return Beam(settings.spot_radius_m * float(k), float(beta), float(A))
+
+
+def track_mesh(path_bbox, s: SinteringSettings, beam: Beam, layout: tuple[float, float] | None = None) -> Mesh:
+    """The thermal mesh of a track; layout: (spot radius m, attenuation 1/m) that place the fine
+    window instead of the beam's (a calibration keeps the node positions fixed while it varies
+    the beam, so that its objective is smooth)."""
+    r, beta = layout if layout is not None else (beam.spot_radius_m, beam.attenuation_per_m)
+    return build_mesh(path_bbox, s.mesh, r, s.layer_thickness_m, beta)
 
 
 def track_setup(material: Material, power_W: float, speed_mm_s: float, s: SinteringSettings, *,
-                attenuation_per_m=None, absorptivity=None, props: BedProperties | None = None):
+                attenuation_per_m=None, absorptivity=None, spot_radius_factor=None,
+                props: BedProperties | None = None, mesh_layout: tuple[float, float] | None = None):
     """(props, path, beam, mesh, preheat_C) of one straight track: the inputs of `simulate`."""
     P = require_positive("power_W", power_W)
     v = require_positive("speed_mm_s", speed_mm_s) * 1e-3
-    beam = beam_of(material, s, attenuation_per_m, absorptivity)
     props = props or BedProperties.from_material(material, porosity=s.porosity)
+    beam = beam_of(material, s, attenuation_per_m, absorptivity, spot_radius_factor, porosity=props.porosity)
     path = single_track(P, v, s.track_length_m)
-    mesh = build_mesh(path.bbox, s.mesh, beam.spot_radius_m, s.layer_thickness_m, beam.attenuation_per_m)
+    mesh = track_mesh(path.bbox, s, beam, mesh_layout)
     preheat = material.powder.preheat_C if s.preheat_C is None else s.preheat_C
     return props, path, beam, mesh, preheat
+
+
+def calibration_warnings(material: Material, s: SinteringSettings) -> list[str]:
+    """Why the material's calibration may not hold for these settings: a calibration is
+    specific to the mesh it was fitted on (the reference mesh's coarse top cell alone moves
+    the peak temperature by 5-7 %, docs/thermal.md)."""
+    o = material.optics
+    if o is None or o.mesh_m is None:
+        return []
+    if not all(abs(a - b) <= 1e-9 * max(a, b) for a, b in zip(o.mesh_m, s.mesh)):
+        fmt = lambda m: " x ".join(f"{1e3 * v:g}" for v in m)  # noqa: E731
+        return [f"the optics of {material.key} were calibrated on the {fmt(o.mesh_m)} mm mesh, this run uses "
+                f"{fmt(s.mesh)} mm: melt pools are biased by the mesh; calibrate on this mesh "
+                "(`pbfwindow calibrate --mesh ...`) and pass --calibration"]
+    return []
 
 
 class BedBuilder(Protocol):
@@ -121,7 +170,8 @@ class BedBuilder(Protocol):
 
 def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
                    settings: SinteringSettings | None = None, *, attenuation_per_m=None,
-                   absorptivity=None, props: BedProperties | None = None,
+                   absorptivity=None, spot_radius_factor=None, props: BedProperties | None = None,
+                   mesh_layout: tuple[float, float] | None = None,
                    snapshot_times_s: tuple[float, ...] = (), dwell_s: float | None = None,
                    watch_C: float | None = None,
                    bed: BedField | Callable[[Mesh, BedProperties], BedField] | None = None,
@@ -134,12 +184,16 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
 
     snapshot_times_s: extra times (s) at which the whole field is kept; the run goes on
     until the last one (bounded by dwell_s, default settings.dwell_s).
+    attenuation_per_m, absorptivity, spot_radius_factor: the source instead of the
+    material's optics (see beam_of); mesh_layout: see track_mesh.
     """
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinteringSettings()
     props, path, beam, mesh, preheat = track_setup(material, power_W, speed_mm_s, s,
                                                    attenuation_per_m=attenuation_per_m,
-                                                   absorptivity=absorptivity, props=props)
+                                                   absorptivity=absorptivity,
+                                                   spot_radius_factor=spot_radius_factor, props=props,
+                                                   mesh_layout=mesh_layout)
     if bed is not None and not isinstance(bed, BedField):
         bed = bed(mesh, props)
     res = simulate(props, path, beam, mesh, preheat_C=preheat, ambient_C=s.ambient_C,
@@ -181,8 +235,7 @@ def sinter_sweep(material: Material | str, points=None, settings: SinteringSetti
         require_positive("power_W", P)
         require_positive("speed_mm_s", v)
     beam = beam_of(material, s)  # fail early: no optics, a mesh too coarse for the spot
-    build_mesh((0.0, s.track_length_m, 0.0, 0.0), s.mesh, beam.spot_radius_m, s.layer_thickness_m,
-               beam.attenuation_per_m)
+    track_mesh((0.0, s.track_length_m, 0.0, 0.0), s, beam)
     mat = material.model_dump()
     tasks = [{"material": mat, "settings": s.model_dump(), "power_W": float(P), "speed_mm_s": float(v)}
              for P, v in pts]
@@ -240,6 +293,8 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     t0 = time.perf_counter()
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinteringSettings()
+    for w in calibration_warnings(material, s):
+        warnings.warn(w, stacklevel=2)
     lim = dict(DEFAULT_MACHINE.model_dump(), **(machine or {}))
     root = make_out_dir(out_dir) if out_dir is not None else None
     vtu_dir = inside(root, "vtu") if (vtu and root is not None) else None
@@ -252,9 +307,11 @@ def run_sinter(material: Material | str = "peek", *, points=None, settings: Sint
     # no interior point (d = 1.5 t beyond the SSR) still leaves a window and a contour: kept, flagged
     window = window_from_melt_pools(rows, layer_thickness_mm=s.layer_thickness_m * 1e3, material=material,
                                     spot_diameter_mm=s.spot_diameter_mm, require_interior=False, **lim)
-    optics = BedOptics(attenuation_per_m=material.optics.attenuation_per_m,
-                       absorptivity=material.optics.absorptivity,
-                       porosity=BedProperties.from_material(material, s.porosity).porosity)
+    porosity = BedProperties.from_material(material, s.porosity).porosity
+    beam = beam_of(material, s, porosity=porosity)
+    optics = BedOptics(attenuation_per_m=beam.attenuation_per_m, absorptivity=beam.absorptivity,
+                       porosity=porosity, source_radius_mm=beam.spot_radius_m * 1e3,
+                       warnings=calibration_warnings(material, s) or None)
     window = window.model_copy(update={"optics": optics})
     if mechanics:
         window = window.model_copy(update={"mechanics": mechanics_for_window(

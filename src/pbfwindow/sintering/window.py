@@ -173,9 +173,12 @@ class RiskWindow(_Part):
 class BedOptics(_Part):
     """The optics and porosity of the bed the window was derived on."""
 
-    attenuation_per_m: Number(gt=0)
+    _omit_if_none = frozenset({"source_radius_mm", "warnings"})
+    attenuation_per_m: Number(gt=0)          # as used on this bed (scaled to its porosity)
     absorptivity: Number(gt=0)
     porosity: Number(ge=0, lt=1)
+    source_radius_mm: Number(gt=0, optional=True) = None   # effective Gaussian radius of the source
+    warnings: Optional[list[str]] = None     # e.g. the calibration was made on another mesh
 
 
 class LaserWindow(_Part):

@@ -25,7 +25,7 @@ from ..io import out_dir as make_out_dir
 from ..materials import load_material
 from ..sintering.calibration import apply_calibration
 from ..sintering.laser import DEFAULT_MACHINE
-from ..sintering.track import SinteringSettings, run_sinter
+from ..sintering.track import DEFAULT_MESH, SinteringSettings, run_sinter
 from ..spreading.study import run_spreading_study
 from ..spreading.window import SpreadingWindow
 from .report import write_report
@@ -47,7 +47,7 @@ class SpreadingSection(BaseModel):
 class SinteringSection(BaseModel):
     model_config = ConfigDict(extra="forbid")
     points: Optional[list[tuple[float, float]]] = None   # (power_W, speed_mm_s)
-    mesh: str = "reference"
+    mesh: str = DEFAULT_MESH
     porosity: Literal["measured", "tap", "both"] = "measured"
     calibration: Optional[str] = None
     fallback_layer_thickness_mm: float = Field(0.13, gt=0)

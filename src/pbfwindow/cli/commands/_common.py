@@ -6,7 +6,7 @@ from ...io import read_json
 from ...materials import load_material
 from ...sintering.calibration import apply_calibration
 from ...sintering.laser import DEFAULT_MACHINE, SPOT_DIAMETER_MM, spot_radius_m
-from ...sintering.track import SinteringSettings
+from ...sintering.track import DEFAULT_MESH, SinteringSettings
 from ...sintering.window import LaserWindow
 from ...spreading.window import SpreadingWindow
 
@@ -20,9 +20,10 @@ def add_sinter_options(p):
     p.add_argument("--layer-thickness-mm", type=float, default=0.13, help="layer thickness t (default 0.13)")
     p.add_argument("--spot-diameter-mm", type=float, default=SPOT_DIAMETER_MM,
                    help=f"laser spot diameter (default {SPOT_DIAMETER_MM:g})")
-    p.add_argument("--mesh", default="reference",
+    p.add_argument("--mesh", default=DEFAULT_MESH,
                    help="fine mesh: 'reference' (0.03 x 0.03 x 0.05 mm, METHOD 3.4), 'converged' "
-                        "(0.03 x 0.03 x 0.01 mm) or 'dx,dy,dz' in mm (default reference)")
+                        f"(0.03 x 0.03 x 0.01 mm) or 'dx,dy,dz' in mm (default {DEFAULT_MESH}, the mesh the "
+                        "shipped calibration was fitted on)")
     p.add_argument("--calibration", metavar="calibration.json", help="optics from `pbfwindow calibrate`")
     p.add_argument("--porosity", type=float, default=None,
                    help="powder porosity (default: from the material's tap density)")

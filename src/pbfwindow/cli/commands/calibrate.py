@@ -1,39 +1,50 @@
-"""`pbfwindow calibrate`: fit the powder's attenuation (and absorptivity) to reference melt pools."""
+"""`pbfwindow calibrate`: fit the powder's optics (beta, effective spot radius, A) to reference melt pools."""
 
 from __future__ import annotations
 
 from ...io import inside, out_dir, write_json
-from ...sintering.calibration import calibrate, read_reference
-from ...sintering.track import SinteringSettings
+from ...sintering.calibration import PARAMETERS, calibrate, read_reference, residual_table
+from ...sintering.track import DEFAULT_MESH, SinteringSettings
 from ._common import add_material
 
 NAME = "calibrate"
-HELP = "fit beta (and A) by least squares to reference melt pools; writes calibration.json"
+HELP = "fit beta, the effective spot radius and A by least squares to reference melt pools; writes calibration.json"
 ORDER = 30
 
 
 def add_arguments(p):
     p.add_argument("--reference", required=True, metavar="FILE.csv",
-                   help="columns power_W, speed_mm_s, width_mm, depth_mm, peak_temperature_C")
+                   help="columns power_W, speed_mm_s, width_mm, depth_mm, peak_temperature_C (haz_mm optional)")
     add_material(p)
-    p.add_argument("--fit-absorptivity", action="store_true", help="fit A as well as beta")
+    p.add_argument("--fit", default=",".join(PARAMETERS),
+                   help=f"comma-separated parameters to fit among {','.join(PARAMETERS)} (default all)")
+    p.add_argument("--fit-absorptivity", action="store_true",
+                   help="shorthand for --fit attenuation,absorptivity (the former beta + A fit)")
     p.add_argument("--layer-thickness-mm", type=float, default=0.13)
-    p.add_argument("--mesh", default="reference", help="reference | converged | dx,dy,dz in mm")
+    p.add_argument("--porosity", type=float, default=None,
+                   help="the reference bed's porosity (default: from the material's tap density)")
+    p.add_argument("--mesh", default=DEFAULT_MESH,
+                   help=f"reference | converged | dx,dy,dz in mm (default {DEFAULT_MESH}, the default of `sinter`)")
     p.add_argument("--out", default="calibrate-out", metavar="DIR")
 
 
 def run(args) -> int:
     ref = read_reference(args.reference)
-    s = SinteringSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh)
-    cal = calibrate(ref, args.material, fit_absorptivity=args.fit_absorptivity, settings=s)
-    path = write_json(inside(out_dir(args.out), "calibration.json"), cal)
-    print(f"beta = {cal['attenuation_per_m']:.1f} 1/m (penetration {cal['penetration_depth_mm']:.4f} mm), "
-          f"A = {cal['absorptivity']:.4f}, rms relative residual {100 * cal['rms_relative_residual']:.1f} %")
-    for r in cal["rows"]:
-        print(f"  P={r['power_W']:g} W v={r['speed_mm_s']:g} mm/s: w {r['width_mm']:.4f} ({r['width_ref_mm']}) "
-              f"d {r['depth_mm']:.4f} ({r['depth_ref_mm']}) T {r['peak_temperature_C']:.1f} "
-              f"({r['peak_temperature_ref_C']})")
-    if cal["warning"]:
-        print("warning:", cal["warning"])
+    s = SinteringSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh, porosity=args.porosity)
+    fit = ("attenuation", "absorptivity") if args.fit_absorptivity else tuple(
+        f.strip() for f in args.fit.split(",") if f.strip())
+    cal = calibrate(ref, args.material, fit=fit, settings=s)
+    path = write_json(inside(out_dir(args.out), "calibration.json"), cal.model_dump())
+    sd = cal.relative_sd
+    pm = lambda k: f" ± {100 * sd[k]:.1f} %" if k in sd else " (fixed)"  # noqa: E731
+    print(f"beta = {cal.attenuation_per_m:.0f} 1/m{pm('attenuation')} (penetration {cal.penetration_depth_mm:.4f} mm), "
+          f"r_eff = {cal.spot_radius_mm:.4f} mm{pm('spot_radius')}, A = {cal.absorptivity:.4f}{pm('absorptivity')}; "
+          f"rms relative residual {100 * cal.rms_relative_residual:.1f} % ({cal.model_evaluations} model runs)")
+    if len(cal.fitted) > 1:
+        print("correlation (" + ", ".join(cal.fitted) + "): "
+              + "; ".join(" ".join(f"{c:+.2f}" for c in row) for row in cal.correlation))
+    print(residual_table(cal), end="")
+    if cal.warning:
+        print("warning:", cal.warning)
     print(f"written: {path}")
     return 0
