@@ -141,33 +141,22 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
         return (beam.spot_radius_m, beam.attenuation_per_m)
 
     def model(p: dict, layout):
-        out = []
-        for r in reference:
-            mp, _ = simulate_track(material, r["power_W"], r["speed_mm_s"], s, attenuation_per_m=p["attenuation"],
-                                   absorptivity=p["absorptivity"], spot_radius_factor=p["spot_radius"],
-                                   props=props, mesh_layout=layout)
-            out.append((mp.width_m * 1e3, mp.depth_m * 1e3, mp.peak_temperature_C, mp.haz_m * 1e3))
         evals[0] += 1
-        return out
-
-    def residuals_of(out):
-        res = []
-        for r, (w, d, T, _) in zip(reference, out):
-            res += [(w - r["width_mm"]) / r["width_mm"], (d - r["depth_mm"]) / r["depth_mm"],
-                    (T - r["peak_temperature_C"]) / (r["peak_temperature_C"] - preheat)]
-        return np.asarray(res)
+        return compare_with_reference(reference, material, s, attenuation_per_m=p["attenuation"],
+                                      spot_radius_factor=p["spot_radius"], absorptivity=p["absorptivity"],
+                                      props=props, mesh_layout=layout)
 
     x = np.log([start[k] for k in fit])
     lo = np.log([BOUNDS[k][0] for k in fit])
     hi = np.log([BOUNDS[k][1] for k in fit])
     for _ in range(max(1, int(passes))):
         layout = layout_of(values(x))
-        sol = least_squares(lambda xx: residuals_of(model(values(xx), layout)), x, bounds=(lo, hi),
+        sol = least_squares(lambda xx: _residuals(model(values(xx), layout)), x, bounds=(lo, hi),
                             x_scale=1.0, diff_step=1e-3, xtol=xtol, ftol=1e-3 * xtol ** 2)
         x = sol.x
     p = values(x)
-    out = model(p, None)          # on the mesh `sinter` builds for these optics
-    res = residuals_of(out)
+    rows = model(p, None)          # the residuals on the mesh `sinter` builds for these optics
+    res = _residuals(rows)
     m, n = len(res), len(fit)
     J = sol.jac
     s2 = float(np.sum(sol.fun ** 2)) / max(m - n, 1)
@@ -178,19 +167,7 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
-    rows = []
-    for r, (w, d, T, haz) in zip(reference, out):
-        href = r.get("haz_mm")
-        rows.append(CalibrationRow(
-            power_W=r["power_W"], speed_mm_s=r["speed_mm_s"], width_mm=w, width_ref_mm=r["width_mm"],
-            depth_mm=d, depth_ref_mm=r["depth_mm"], peak_temperature_C=T,
-            peak_temperature_ref_C=r["peak_temperature_C"], haz_mm=haz, haz_ref_mm=href,
-            width_rel_error=(w - r["width_mm"]) / r["width_mm"], depth_rel_error=(d - r["depth_mm"]) / r["depth_mm"],
-            peak_rise_rel_error=(T - r["peak_temperature_C"]) / (r["peak_temperature_C"] - preheat),
-            haz_rel_error=None if href is None else (haz - href) / href))
-    worst = {k: max(abs(getattr(r, f"{k}_rel_error")) for r in rows) for k in ("width", "depth", "peak_rise")}
-    if all(r.haz_rel_error is not None for r in rows):
-        worst["haz"] = max(abs(r.haz_rel_error) for r in rows)
+    worst = max_abs_residuals(rows)
     A = p["absorptivity"]
     warn = ""
     if "absorptivity" in fit and not ABSORPTIVITY_RANGE[0] <= A <= ABSORPTIVITY_RANGE[1]:
@@ -208,6 +185,45 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
         rms_relative_residual=float(np.sqrt(np.mean(res ** 2))), max_abs_residual=worst,
         model_evaluations=evals[0], mesh_m=tuple(s.mesh), reference_porosity=props.porosity,
         layer_thickness_m=s.layer_thickness_m, settings=s.model_dump(), rows=rows, warning=warn)
+
+
+def compare_with_reference(reference: list[dict], material: Material | str, settings: SinteringSettings, *,
+                           attenuation_per_m=None, spot_radius_factor=None, absorptivity=None,
+                           props: BedProperties | None = None,
+                           mesh_layout: tuple[float, float] | None = None) -> list[CalibrationRow]:
+    """The model's melt pools beside the reference rows; optics not given are the material's
+    (see track.beam_of); mesh_layout: see track.track_mesh (None: the mesh `sinter` builds)."""
+    material = load_material(material) if isinstance(material, str) else material
+    s = settings
+    preheat = material.powder.preheat_C if s.preheat_C is None else s.preheat_C
+    rows = []
+    for r in reference:
+        mp, _ = simulate_track(material, r["power_W"], r["speed_mm_s"], s, attenuation_per_m=attenuation_per_m,
+                               absorptivity=absorptivity, spot_radius_factor=spot_radius_factor, props=props,
+                               mesh_layout=mesh_layout)
+        w, d, T, haz = mp.width_m * 1e3, mp.depth_m * 1e3, mp.peak_temperature_C, mp.haz_m * 1e3
+        href = r.get("haz_mm")
+        rows.append(CalibrationRow(
+            power_W=r["power_W"], speed_mm_s=r["speed_mm_s"], width_mm=w, width_ref_mm=r["width_mm"],
+            depth_mm=d, depth_ref_mm=r["depth_mm"], peak_temperature_C=T,
+            peak_temperature_ref_C=r["peak_temperature_C"], haz_mm=haz, haz_ref_mm=href,
+            width_rel_error=(w - r["width_mm"]) / r["width_mm"], depth_rel_error=(d - r["depth_mm"]) / r["depth_mm"],
+            peak_rise_rel_error=(T - r["peak_temperature_C"]) / (r["peak_temperature_C"] - preheat),
+            haz_rel_error=None if href is None else (haz - href) / href))
+    return rows
+
+
+def _residuals(rows: list[CalibrationRow]) -> np.ndarray:
+    """The fitted residuals: relative width, depth and peak rise of every row."""
+    return np.concatenate([[r.width_rel_error, r.depth_rel_error, r.peak_rise_rel_error] for r in rows])
+
+
+def max_abs_residuals(rows: list[CalibrationRow]) -> dict[str, float]:
+    """The largest |relative residual| of width, depth, peak rise (and HAZ when every row has one)."""
+    worst = {k: max(abs(getattr(r, f"{k}_rel_error")) for r in rows) for k in ("width", "depth", "peak_rise")}
+    if all(r.haz_rel_error is not None for r in rows):
+        worst["haz"] = max(abs(r.haz_rel_error) for r in rows)
+    return worst
 
 
 def apply_calibration(material: Material, calibration: dict | Calibration) -> Material:
@@ -232,12 +248,13 @@ def apply_calibration(material: Material, calibration: dict | Calibration) -> Ma
                                 spot_radius_factor=k, **state)
 
 
-def residual_table(cal: Calibration) -> str:
+def residual_table(cal: Calibration | list[CalibrationRow]) -> str:
     """The residuals as a Markdown table (percent; peak temperature as a share of its rise)."""
+    rows = cal.rows if isinstance(cal, Calibration) else cal
     head = ("| P (W) | v (mm/s) | w (mm) model / ref | d (mm) model / ref | T_max (C) model / ref "
             "| HAZ (mm) model / ref | w | d | T rise | HAZ |\n|---|---|---|---|---|---|---|---|---|---|\n")
     lines = []
-    for r in cal.rows:
+    for r in rows:
         haz_ref = "—" if r.haz_ref_mm is None else f"{r.haz_ref_mm:.3f}"
         haz_err = "—" if r.haz_rel_error is None else f"{100 * r.haz_rel_error:+.1f} %"
         lines.append(f"| {r.power_W:g} | {r.speed_mm_s:g} | {r.width_mm:.3f} / {r.width_ref_mm:.3f} "

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from ..io import write_text
 from ..sintering.melt_pool import MELT_POOL_COLUMNS
+from .recipe import plain_reason
 
 
 def _img(path, caption):
@@ -49,28 +50,31 @@ def write_report(study: dict, path) -> Path:
              f"</title><style>{CSS}</style></head><body>",
              f"<h1>Process window study: {html.escape(study['material'])}</h1>",
              f"<p>{html.escape(study['software'])}; wall time {study['wall_s']:.0f} s.</p>"]
+    parts.append(_what_to_print_section(study))
+    parts.append(_porosity_section(study))
     for n in study["notes"]:
-        parts.append(f"<p class='note'>{html.escape(n)}</p>")
+        parts.append(f"<p class='note'>{html.escape(_plain(n))}</p>")
     parts.append("<h2>Result</h2>")
     summary = [{"quantity": "optimal layer thickness (mm)", "value": study["layer_thickness_mm"]},
                {"quantity": "spreading speed it was chosen at (m/s)", "value": w1.get("speed_m_s")},
                {"quantity": "layer packing fraction", "value": study["packing_fraction"]}]
     for name, s2 in study["sintering"].items():
         if "window" not in s2:
-            summary.append({"quantity": f"sintering ({name} porosity)", "value": s2.get("error")})
+            summary.append({"quantity": f"sintering ({name} porosity)",
+                            "value": plain_reason(s2, study["layer_thickness_mm"])})
             continue
         w = s2["window"]
         c, i = w["contour"], w["interior"]
-        i_text = f"{i['energy_density_J_mm2']:.5f}, {i['max_hatch_mm']:.3f}" if i.get("feasible", True) \
-            else f"none: {i['reason']}"
+        i_text = f"{i['energy_density_J_mm2']:.4f}, {i['max_hatch_mm']:.2f}" if i.get("feasible", True) \
+            else "none: " + plain_reason(s2, study["layer_thickness_mm"])
         summary += [
             {"quantity": f"[{name} porosity {s2['porosity']:.3f}] window E_P (J/mm²)",
-             "value": f"{w['bounds']['energy_density_min_J_mm2']:.5f} – {w['bounds']['energy_density_max_J_mm2']:.5f}"},
+             "value": f"{w['bounds']['energy_density_min_J_mm2']:.4f} – {w['bounds']['energy_density_max_J_mm2']:.4f}"},
             {"quantity": f"[{name}] contour E_P (J/mm²), beam offset (mm)",
-             "value": f"{c['energy_density_J_mm2']:.5f}, {c['beam_offset_mm']:.3f}"},
+             "value": f"{c['energy_density_J_mm2']:.4f}, {c['beam_offset_mm']:.2f}"},
             {"quantity": f"[{name}] interior E_P (J/mm²), max hatch (mm)", "value": i_text},
-            {"quantity": f"[{name}] contour P (W) at v (mm/s)", "value": f"{c.get('power_W')}, {c.get('speed_mm_s')}"},
-            {"quantity": f"[{name}] interior P (W) at v (mm/s)", "value": f"{i.get('power_W')}, {i.get('speed_mm_s')}"},
+            {"quantity": f"[{name}] contour P (W) at v (mm/s)", "value": _pv(c)},
+            {"quantity": f"[{name}] interior P (W) at v (mm/s)", "value": _pv(i)},
         ]
     parts.append(_table(summary, ["quantity", "value"]))
     parts.append("<h2>Stage 1: spreading</h2>")
@@ -80,7 +84,8 @@ def write_report(study: dict, path) -> Path:
         [{"criterion": k, "value": v} for k, v in (w1.get("criteria") or {}).items()], ["criterion", "value"]))
     cols = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3", "density_sd_g_cm3",
             "packing_fraction", "surface_sq_um", "bare_fraction", "bare_patch_fraction", "particles", "wall_s"]
-    parts.append("<h3>Runs</h3>" + _table(sp["rows"], cols))
+    parts.append("<h3>Runs</h3>" + _folded(f"{len(sp['rows'])} spreading runs", _table(sp["rows"], cols),
+                                             sp["files"].get("spreading_csv"), path))
     if sp.get("failed"):
         parts.append("<h3>Failed runs</h3><pre>" + html.escape(json.dumps(sp["failed"], indent=1)) + "</pre>")
     for key, cap in (("density_vs_speed", "layer density against roller speed"),
@@ -93,10 +98,16 @@ def write_report(study: dict, path) -> Path:
     parts.append("<h2>Stage 2: sintering</h2>")
     for name, s2 in study["sintering"].items():
         parts.append(f"<h3>{html.escape(name)} porosity = {s2['porosity']:.3f}</h3>")
-        if "window" not in s2:
-            parts.append(f"<p class='note'>{html.escape(s2.get('error', ''))}</p>")
+        if s2.get("porosity_reason"):
+            parts.append(f"<p>{html.escape(s2['porosity_reason'])}.</p>")
+        if s2.get("same_as"):
+            parts.append(f"<p>The same porosity as the {html.escape(s2['same_as'])} bed: the same sweep.</p>")
             continue
-        parts.append(_table(s2["rows"], list(MELT_POOL_COLUMNS)))
+        if "window" not in s2:
+            parts.append(f"<p class='note'>{html.escape(plain_reason(s2, study['layer_thickness_mm']))}</p>")
+            continue
+        parts.append(_folded(f"{len(s2['rows'])} melt pools", _table(s2["rows"], list(MELT_POOL_COLUMNS)),
+                             s2["files"].get("melt_pools_csv"), path))
         fits = [{"figure": k, **{kk: v.get(kk) for kk in ("form", "a", "b", "r2")}}
                 for k, v in s2["window"]["fits"].items()]
         parts.append(_table(fits, ["figure", "form", "a", "b", "r2"]))
@@ -129,7 +140,8 @@ def _heterogeneous_section(study: dict) -> str:
     """Homogeneous and mapped-layer windows side by side, and the pools' variation along the track."""
     parts = ["<h2>Stage 2 on the spread layers themselves (mapped beds)</h2>",
              "<p>Each layer's particle state is mapped onto the thermal mesh (local solid fraction, "
-             "conductivity, heat capacity and attenuation); the reference porosity is the layer's own mean, "
+             "conductivity, heat capacity and attenuation); the reference porosity is the layer's own mean handed over "
+             "as the optimal layer is (relative to the calibration's state), "
              "so the difference from the homogeneous bed is the heterogeneity alone. The window by risk keeps "
              "the energy densities where every swept track has at most 5 % of its length unfused (d &lt; t) "
              "and at most 5 % over-sintered (d &gt; 2t).</p>"]
@@ -161,4 +173,85 @@ def _heterogeneous_section(study: dict) -> str:
                                                 "over_sintering_fraction"]))
         files = h.get("files", {})
         parts.append(_img(files.get("window_png", ""), f"laser window on the mapped {name} layer"))
+    return "\n".join(parts)
+
+
+# ----------------------------------------------------------------------------- what to print, the hand-off
+
+def _pv(p: dict) -> str:
+    """'P W at v mm/s' to their meaningful digits, or why there is none."""
+    if not p.get("power_W") or not p.get("speed_mm_s"):
+        return "out of the machine's reach"
+    return f"{p['power_W']:.1f} W at {p['speed_mm_s']:.0f} mm/s"
+
+
+def _plain(note: str) -> str:
+    """A note without the 'field = value is invalid:' prefix of an InputError."""
+    head, sep, tail = note.partition(" is invalid: ")
+    return (head.split(":")[0] + ": " + tail) if sep else note
+
+
+def _folded(summary: str, body: str, csv_path, report_path) -> str:
+    """A long table folded away, with a link to its CSV (relative to the report) when there is one."""
+    link = ""
+    if csv_path:
+        try:
+            rel = Path(csv_path).resolve().relative_to(Path(report_path).resolve().parent)
+        except ValueError:
+            rel = Path(csv_path)
+        link = f" (<a href='{html.escape(str(rel))}'>CSV</a>)"
+    return f"<details><summary>{html.escape(summary)}{link}</summary>{body}</details>"
+
+
+def _what_to_print_section(study: dict) -> str:
+    """The opening table: what to print, where each number comes from, its margin."""
+    rec = study.get("recipe")
+    if not rec:
+        return ""
+    parts = ["<h2>What to print</h2>"]
+    if rec["found"]:
+        lay = rec["layer"]
+        parts.append(f"<p>{html.escape(rec['reason'][:1].upper() + rec['reason'][1:])}; stage 2 on the "
+                     f"{html.escape(rec['bed'])} bed (porosity {rec['porosity']:.3f}).</p>")
+        parts.append(_table(rec["lines"], ["item", "value", "unit", "source", "margin"]))
+        if lay.get("packing_fraction") is not None:
+            parts.append(f"<p>Layer packing fraction {lay['packing_fraction']:.3f}.</p>")
+    else:
+        parts.append("<p class='note'>Nothing printable was found. " + html.escape(rec["reason"]) + "</p>")
+    if len(rec.get("tried", [])) > 1:
+        parts.append(_folded(f"{len(rec['tried'])} layers tried", _table(
+            rec["tried"], ["layer_thickness_mm", "speed_m_s", "outcome"]), None, "."))
+    return "\n".join(parts)
+
+
+def _porosity_section(study: dict) -> str:
+    """The stage-2 beds side by side once (measured, relative, tap), with the reason for the default."""
+    s2 = study.get("sintering") or {}
+    ho = study.get("handoff")
+    if not s2:
+        return ""
+    rows = []
+    for name, r in s2.items():
+        if name.startswith("recipe_"):
+            continue
+        w = r.get("window")
+        b = (w or {}).get("bounds") or {}
+        i = (w or {}).get("interior") or {}
+        rows.append({"bed": name, "porosity": f"{r['porosity']:.3f}",
+                     "window E_P (J/mm²)": (f"{b['energy_density_min_J_mm2']:.4f} – {b['energy_density_max_J_mm2']:.4f}"
+                                            if b else "none"),
+                     "interior E_P (J/mm²)": (f"{i['energy_density_J_mm2']:.4f}" if w and i.get("feasible", True)
+                                              else "none"),
+                     "why this porosity": r.get("porosity_reason", "")})
+    parts = ["<h2>Which porosity stage 2 ran at</h2>", _table(rows, ["bed", "porosity", "window E_P (J/mm²)",
+                                                                   "interior E_P (J/mm²)", "why this porosity"])]
+    if ho:
+        parts.append(
+            "<p>The default is <b>relative</b>: the optics were calibrated on the real powder at porosity "
+            f"{ho['reference_porosity']:.3f}, so the layer is handed to stage 2 relative to that state, "
+            "porosity_eff = 1 − (ρ_layer/ρ_ref)(1 − φ_ref), not with its raw DEM porosity (spheres pack "
+            f"denser than the real powder). ρ_ref = {ho['reference_density_kg_m3']:.1f} kg/m³ is the "
+            f"{html.escape(ho['reference_density_source'])}"
+            + ("; with it, the relative porosity equals the layer's own." if abs(
+                ho["effective_porosity"] - ho["layer_porosity"]) < 1e-9 else ".") + "</p>")
     return "\n".join(parts)

@@ -18,6 +18,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .. import __version__
+from ..coupling.handoff import hand_off
 from ..coupling.mapping import sinter_on_layer
 from ..errors import InputError, from_validation
 from ..io import inside, read_csv, read_json, read_toml, write_json
@@ -28,6 +29,7 @@ from ..sintering.laser import DEFAULT_MACHINE
 from ..sintering.track import DEFAULT_MESH, SinteringSettings, run_sinter
 from ..spreading.study import run_spreading_study
 from ..spreading.window import SpreadingWindow
+from .recipe import Recipe, candidate_layers, make_recipe, plain_reason, printable
 from .report import write_report
 
 
@@ -48,7 +50,16 @@ class SinteringSection(BaseModel):
     model_config = ConfigDict(extra="forbid")
     points: Optional[list[tuple[float, float]]] = None   # (power_W, speed_mm_s)
     mesh: str = DEFAULT_MESH
-    porosity: Literal["measured", "tap", "both"] = "measured"
+    # relative: the layer handed over relative to the calibration's state (coupling.handoff);
+    # measured: the layer's own porosity; tap: the tap-density porosity; both: relative and
+    # measured side by side; all: the three
+    porosity: Literal["relative", "measured", "tap", "both", "all"] = "relative"
+    # rho_ref of the hand-off (kg/m3); None: the tap density, standing in for the simulated bulk
+    # density of the DEM powder until that is available
+    reference_density_kg_m3: Optional[float] = Field(None, gt=0)
+    reference_density_source: Optional[str] = None
+    # when the optimal layer has no contour or interior point, try the other acceptable layers
+    search_recipe: bool = True
     calibration: Optional[str] = None
     fallback_layer_thickness_mm: float = Field(0.13, gt=0)
     haz_outer_C: Optional[float] = None
@@ -102,6 +113,46 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
                                  engine=sp.engine, lammps=sp.lammps)
     win1 = stage1.window
     notes = []
+    stage2 = sintering_stage(case, mat, win1, stage1.rows, root, progress, notes)
+    study = {
+        "software": f"pbfwindow {__version__}",
+        "case": case.model_dump(),
+        "material": mat.key,
+        "spreading": {"window": win1.model_dump(), "rows": stage1.rows, "failed": stage1.failed,
+                      "files": stage1.files, "wall_s": stage1.wall_s},
+        **stage2,
+        "notes": notes,
+        "wall_s": time.perf_counter() - t0,
+    }
+    study["files"] = {"report_html": str(write_report(study, inside(root, "report.html")))}
+    study["files"]["study_json"] = str(write_json(inside(root, "study.json"), study))
+    return study
+
+
+VARIANTS = {"relative": ("relative",), "measured": ("measured",), "tap": ("tap",),
+            "both": ("relative", "measured"), "all": ("relative", "measured", "tap")}
+
+
+def _variants(case: StudyCase, mat, packing_fraction: float | None) -> tuple[list, dict | None]:
+    """[(name, porosity, reason)] of the stage-2 beds and the hand-off record (None without a layer)."""
+    sec = case.sintering
+    if packing_fraction is None:
+        return [("tap", mat.porosity, "no acceptable layer: the tap-density powder")], None
+    rho_layer = float(packing_fraction) * mat.solid.density_kg_m3
+    ho = hand_off(mat, rho_layer, sec.reference_density_kg_m3, sec.reference_density_source)
+    what = {"relative": (ho.effective_porosity, "the layer relative to the state the optics were calibrated in: "
+                         f"1 - (rho_layer / rho_ref)(1 - phi_ref), rho_ref = {ho.reference_density_kg_m3:.1f} "
+                         f"kg/m3 ({ho.reference_density_source}), phi_ref = {ho.reference_porosity:.3f}"),
+            "measured": (ho.layer_porosity, "the layer's own porosity 1 - rho_layer / rho_solid"),
+            "tap": (mat.porosity, "the tap-density porosity of METHOD 1.3 (the calibration's bed)")}
+    return [(n, *what[n]) for n in VARIANTS[sec.porosity]], ho.model_dump()
+
+
+def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dict], root, progress: bool,
+                    notes: list[str]) -> dict:
+    """Stage 2 of a study on stage 1's result: the sweeps on the optimal layer (one per porosity
+    variant), the mapped layers, and the recipe (searched over stage 1's other acceptable layers
+    when the optimal one has none).  Returns the study document's stage-2 keys."""
     t_opt = win1.optimal_thickness_mm
     pf = win1.packing_fraction
     if t_opt is None:
@@ -111,39 +162,58 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
         pf = None
     if case.sintering.calibration:
         mat = apply_calibration(mat, read_json(case.sintering.calibration, "sintering.calibration"))
-    variants = []
-    if pf is not None and case.sintering.porosity in ("measured", "both"):
-        variants.append(("measured", 1.0 - float(pf)))
-    if pf is None or case.sintering.porosity in ("tap", "both"):
-        variants.append(("tap", mat.porosity))
+    variants, handoff = _variants(case, mat, pf)
     stage2 = {}
-    for name, porosity in variants:
+    for name, porosity, why in variants:
+        same = next((k for k, v in stage2.items() if abs(v["porosity"] - porosity) < 1e-12), None)
+        if same is not None:   # e.g. relative = measured while rho_ref is the tap density
+            stage2[name] = {**stage2[same], "porosity_reason": why, "same_as": same}
+            continue
         s = SinteringSettings(layer_thickness_m=t_opt * 1e-3, mesh=case.sintering.mesh, porosity=porosity,
-                           haz_outer_C=case.sintering.haz_outer_C)
+                              haz_outer_C=case.sintering.haz_outer_C)
         # e.g. no window at this thickness: reported with its melt pools, no crash
-        stage2[name] = {"porosity": porosity,
+        stage2[name] = {"porosity": porosity, "porosity_reason": why,
                         **_sinter_or_report(mat, case, s, inside(root, f"sintering_{name}"), progress, None, None)}
         if "error" in stage2[name]:
             notes.append(f"Sintering ({name} porosity {porosity:.3f}): {stage2[name]['error']}")
+    recipe = _recipe(case, mat, win1, stage2, variants[0][0], t_opt, root, progress)
     hetero = {}
     if case.sintering.heterogeneous:
-        hetero = _heterogeneous_stage(case, mat, stage1.rows, win1, root, progress, notes)
-    study = {
-        "software": f"pbfwindow {__version__}",
-        "case": case.model_dump(),
-        "material": mat.key,
-        "spreading": {"window": win1.model_dump(), "rows": stage1.rows, "failed": stage1.failed,
-                      "files": stage1.files, "wall_s": stage1.wall_s},
-        "layer_thickness_mm": t_opt,
-        "packing_fraction": pf,
-        "sintering": stage2,
-        "heterogeneous": hetero,
-        "notes": notes,
-        "wall_s": time.perf_counter() - t0,
-    }
-    study["files"] = {"report_html": str(write_report(study, inside(root, "report.html")))}
-    study["files"]["study_json"] = str(write_json(inside(root, "study.json"), study))
-    return study
+        hetero = _heterogeneous_stage(case, mat, rows1, win1, root, progress, notes, handoff)
+    return {"layer_thickness_mm": t_opt, "packing_fraction": pf, "handoff": handoff, "sintering": stage2,
+            "recipe": recipe.model_dump(), "heterogeneous": hetero}
+
+
+def _recipe(case: StudyCase, mat, win1: SpreadingWindow, stage2: dict, bed: str, t_opt: float, root,
+            progress: bool) -> Recipe:
+    """The recipe from the default bed of the optimal layer, else the nearest printable layer."""
+    layers = candidate_layers(win1, case.sintering.fallback_layer_thickness_mm)
+    first = stage2[bed]
+    machine = case.machine.model_dump()
+    tried = [{"layer_thickness_mm": t_opt, "speed_m_s": layers[0].speed_m_s,
+              "outcome": "printable" if printable(first) else plain_reason(first, t_opt)}]
+    if printable(first) or not case.sintering.search_recipe:
+        return make_recipe(first, layers[0], machine, bed, "the optimal layer of stage 1" if printable(first)
+                           else tried[0]["outcome"], tried)
+    for layer in layers[1:]:
+        t = layer.layer_thickness_mm
+        pf = layer.packing_fraction
+        porosity = (_variants(case, mat, pf)[0][0][1]) if pf is not None else mat.porosity
+        s = SinteringSettings(layer_thickness_m=t * 1e-3, mesh=case.sintering.mesh, porosity=porosity,
+                              haz_outer_C=case.sintering.haz_outer_C)
+        tag = f"t{t:g}mm_u{layer.speed_m_s:g}" if layer.speed_m_s is not None else f"t{t:g}mm"
+        s2 = {"porosity": porosity, **_sinter_or_report(mat, case, s, inside(root, f"sintering_recipe_{tag}"),
+                                                        progress, None, None)}
+        ok = printable(s2)
+        tried.append({"layer_thickness_mm": t, "speed_m_s": layer.speed_m_s,
+                      "outcome": "printable" if ok else plain_reason(s2, t)})
+        if ok:
+            stage2[f"recipe_{tag}"] = s2
+            return make_recipe(s2, layer, machine, bed, f"nearest printable layer: the optimal layer has none "
+                               f"({tried[0]['outcome']})", tried)
+    return make_recipe(first, layers[0], machine, bed, "no acceptable layer of stage 1 gives both a contour and "
+                       "an interior point within the machine limits: " + "; ".join(
+                           f"t = {x['layer_thickness_mm']:g} mm: {x['outcome']}" for x in tried), tried)
 
 
 def pick_layers(rows: list[dict], window: SpreadingWindow | dict,
@@ -184,7 +254,8 @@ def _along_track_variation(rows: list[dict]) -> dict:
     return {f"mean_{k}": float(np.mean([float(r[k]) for r in rows])) for k in keys if rows and k in rows[0]}
 
 
-def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_state, smoothing_m) -> dict:
+def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_state, smoothing_m,
+                      solid_fraction_scale: float = 1.0) -> dict:
     """One sintering sweep: {window, rows, wall_s, files}, or {error, rows} when no window exists.
 
     layer_state: a spread layer's particle state, mapped onto every track's mesh; None: the
@@ -195,7 +266,8 @@ def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_s
         if layer_state is None:
             res = run_sinter(mat, **run)
         else:
-            res = sinter_on_layer(mat, layer_state, smoothing_m=smoothing_m, **run)
+            res = sinter_on_layer(mat, layer_state, smoothing_m=smoothing_m,
+                                  solid_fraction_scale=solid_fraction_scale, **run)
         return {"window": res.window.model_dump(), "rows": [r.model_dump() for r in res.rows],
                 "wall_s": res.wall_s, "files": {k: str(v) for k, v in res.files.items()}}
     except InputError as exc:   # no window on this bed: keep its melt pools, say why
@@ -203,7 +275,7 @@ def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_s
         return {"error": str(exc), "rows": read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []}
 
 
-def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes) -> dict:
+def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes, handoff: dict | None) -> dict:
     """Sinter sweeps on the mapped spread layers (optimal and poor), each with its own window."""
     out = {}
     sm = None if case.sintering.smoothing_mm is None else case.sintering.smoothing_mm * 1e-3
@@ -212,11 +284,15 @@ def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes
         layer = {"speed_m_s": r["speed_m_s"], "layer_thickness_mm": r["layer_thickness_mm"], "seed": r["seed"],
                  "packing_fraction": r["packing_fraction"], "density_mean_g_cm3": r["density_mean_g_cm3"],
                  "density_sd_g_cm3": r["density_sd_g_cm3"], "state": str(state)}
-        porosity = 1.0 - float(r["packing_fraction"])   # the layer's own mean: only heterogeneity differs
+        # the layer's own mean, handed over as the optimal layer is: only heterogeneity differs
+        ho = hand_off(mat, float(r["packing_fraction"]) * mat.solid.density_kg_m3,
+                      case.sintering.reference_density_kg_m3, case.sintering.reference_density_source)
+        porosity, scale = ho.effective_porosity, ho.solid_fraction_scale
         s = SinteringSettings(layer_thickness_m=r["layer_thickness_mm"] * 1e-3, mesh=case.sintering.mesh,
                            porosity=porosity, haz_outer_C=case.sintering.haz_outer_C)
-        entry = {"layer": layer, "porosity": porosity,
-                 **_sinter_or_report(mat, case, s, inside(root, f"sintering_layer_{name}"), progress, state, sm)}
+        entry = {"layer": layer, "porosity": porosity, "handoff": ho.model_dump(),
+                 **_sinter_or_report(mat, case, s, inside(root, f"sintering_layer_{name}"), progress, state, sm,
+                                     scale)}
         if "error" in entry:
             notes.append(f"Mapped {name} layer (u = {r['speed_m_s']:g} m/s, "
                          f"t = {r['layer_thickness_mm']:g} mm): {entry['error']}")

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from ...io import inside, out_dir, write_json
-from ...sintering.calibration import PARAMETERS, calibrate, read_reference, residual_table
+from ...io import inside, out_dir, read_json, write_json
+from ...materials import load_material
+from ...sintering.calibration import (PARAMETERS, apply_calibration, calibrate, compare_with_reference,
+                                      max_abs_residuals, read_reference, residual_table)
 from ...sintering.track import DEFAULT_MESH, SinteringSettings
 from ._common import add_material
 
@@ -25,12 +27,17 @@ def add_arguments(p):
                    help="the reference bed's porosity (default: from the material's tap density)")
     p.add_argument("--mesh", default=DEFAULT_MESH,
                    help=f"reference | converged | dx,dy,dz in mm (default {DEFAULT_MESH}, the default of `sinter`)")
+    p.add_argument("--evaluate", action="store_true",
+                   help="fit nothing: the residuals of the material's optics (or of --calibration) on this mesh")
+    p.add_argument("--calibration", metavar="calibration.json", help="with --evaluate: the optics to evaluate")
     p.add_argument("--out", default="calibrate-out", metavar="DIR")
 
 
 def run(args) -> int:
     ref = read_reference(args.reference)
     s = SinteringSettings(layer_thickness_m=args.layer_thickness_mm * 1e-3, mesh=args.mesh, porosity=args.porosity)
+    if args.evaluate:
+        return _evaluate(args, ref, s)
     fit = ("attenuation", "absorptivity") if args.fit_absorptivity else tuple(
         f.strip() for f in args.fit.split(",") if f.strip())
     cal = calibrate(ref, args.material, fit=fit, settings=s)
@@ -47,4 +54,17 @@ def run(args) -> int:
     if cal.warning:
         print("warning:", cal.warning)
     print(f"written: {path}")
+    return 0
+
+
+def _evaluate(args, ref, s) -> int:
+    mat = load_material(args.material)
+    if args.calibration:
+        mat = apply_calibration(mat, read_json(args.calibration, "--calibration"))
+    rows = compare_with_reference(ref, mat, s)
+    o = mat.optics
+    print(f"{mat.key}: beta = {o.attenuation_per_m:.0f} 1/m, spot radius factor {o.spot_radius_factor:.4g}, "
+          f"A = {o.absorptivity:.4g} on the {' x '.join(f'{1e3 * v:g}' for v in s.mesh)} mm mesh")
+    print(residual_table(rows), end="")
+    print("max |residual|: " + ", ".join(f"{k} {100 * v:.1f} %" for k, v in max_abs_residuals(rows).items()))
     return 0
