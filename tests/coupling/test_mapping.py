@@ -202,3 +202,14 @@ def test_overfull_cells_are_capped_and_the_column_keeps_its_volume():
     total = ((s - ref[None, None, :]) * ve)[a:b].sum()
     assert total == pytest.approx(n * 4 / 3 * np.pi * (0.2 * A) ** 3, rel=1e-10)
     assert s[a:b, :, 1].max() == pytest.approx(1.0)  # the cell that overflowed is full
+
+
+def test_mapped_layer_scaled_by_the_hand_off():
+    """solid_fraction_scale (coupling.handoff): the layer's solid volume counts that many times."""
+    st = cubic_layer()
+    mesh = box_mesh()
+    one = solid_fraction_field(st, mesh, S_REF, x_window_m=(0.0, 40 * A))
+    half = solid_fraction_field(st, mesh, S_REF, x_window_m=(0.0, 40 * A), solid_fraction_scale=0.5)
+    assert half.info["mapped_volume_m3"] == pytest.approx(0.5 * one.info["mapped_volume_m3"], rel=1e-12)
+    np.testing.assert_allclose(half.solid_fraction[:, :, :4], 0.5 * one.solid_fraction[:, :, :4], rtol=1e-12)
+    np.testing.assert_allclose(half.solid_fraction[:, :, 4:], S_REF, rtol=1e-12)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from ...coupling.mapping import sinter_on_layer
 from ...sintering.track import read_points, run_sinter
+from ...io import inside, write_json
+from ...sintering.laser import DEFAULT_MACHINE
+from ...sintering.speed_spread import speed_spread
 from ._common import add_material, add_sinter_options, print_window, sinter_inputs
 
 NAME = "sinter"
@@ -25,6 +28,10 @@ def add_arguments(p):
                         "thermal mesh instead of the homogeneous bed; its layer thickness is used")
     p.add_argument("--smoothing-mm", type=float, default=None,
                    help="smoothing length of the layer mapping (default the layer's D50)")
+    p.add_argument("--speed-spread", action="store_true",
+                   help="also run the window's boundary energy densities at the machine's slowest and fastest "
+                        "speeds: how far d and T_max move at equal E_P, and the (v, P) window from those tracks "
+                        "where they move more than the E_P fits' residual (speed_spread.json)")
     p.add_argument("--out", default="sinter-out", metavar="DIR", help="output folder (default sinter-out)")
 
 
@@ -41,7 +48,33 @@ def run(args) -> int:
     print(f"{len(res.rows)} tracks in {res.wall_s:.1f} s"
           + (f" on the mapped layer {args.layer}" if args.layer else ""))
     print_window(res.window, res.files)
+    if args.speed_spread:
+        print_speed_spread(speed_spread_of(mat, res, s, machine, args.out, not args.quiet))
     for name, m in (res.window.mechanics or {}).items():
         print(f"{name} track after cooling: peak von Mises {m['max_von_mises_MPa']:.3g} MPa "
               f"({100 * m['yield_ratio']:.2g} % of yield), max distortion {m['max_distortion_um']:.3g} um")
     return 0
+
+
+def speed_spread_of(mat, res, s, machine, out, progress):
+    sp = speed_spread(mat, res.window, res.rows, s, dict(DEFAULT_MACHINE.model_dump(), **machine),
+                      store_dir=inside(out, "speed_spread_points"), progress=progress)
+    write_json(inside(out, "speed_spread.json"), sp.model_dump())
+    return sp
+
+
+def print_speed_spread(sp):
+    print(f"at equal E_P, slowest vs fastest speed (E_P fit residual: depth {100 * sp.depth_fit_rms_rel:.1f} %, "
+          f"T_max {sp.peak_temperature_fit_rms_K:.1f} K):")
+    for r in sp.rows:
+        print(f"  {r.edge:11s} E_P {r.energy_density_J_mm2:.4f} J/mm2: d {r.depth_slow_mm:.3f} -> {r.depth_fast_mm:.3f} mm "
+              f"({100 * r.depth_spread_rel:+.1f} %), T_max {r.peak_temperature_slow_C:.0f} -> "
+              f"{r.peak_temperature_fast_C:.0f} C ({r.peak_temperature_spread_K:+.0f} K) "
+              f"at {r.speed_slow_mm_s:.0f} / {r.speed_fast_mm_s:.0f} mm/s")
+    for w in sp.pv_window:
+        if w.reason and w.power_min_W is None:
+            print(f"  window at v = {w.speed_mm_s:.0f} mm/s from its own tracks: none ({w.reason})")
+            continue
+        line = f"  window at v = {w.speed_mm_s:.0f} mm/s from its own tracks: P = {w.power_min_W:.1f} .. {w.power_max_W:.1f} W"
+        line += f", interior {w.interior_power_W:.1f} W" if w.interior_power_W else f" ({w.reason})"
+        print(line)
