@@ -114,7 +114,7 @@ def plain_reason(s2: dict, t_mm: float) -> str:
     w = s2.get("window")
     if not w:
         err = str(s2.get("error", "no window"))
-        text = err.split(" is invalid: ", 1)[-1]
+        text = err.split(" is invalid: ", 1)[-1].split(" (swept range", 1)[0]
         return f"no sintering window at t = {t_mm:g} mm: {text}"
     i, c = w["interior"], w["contour"]
     if not i.get("feasible", True):
