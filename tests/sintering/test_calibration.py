@@ -43,6 +43,8 @@ def test_recovers_beta_spot_radius_and_absorptivity(synthetic):
     assert cal.spot_radius_mm == pytest.approx(0.27, rel=0.01)
     assert cal.absorptivity == pytest.approx(0.95, rel=0.01)
     assert cal.rms_relative_residual < 0.005
+    assert cal.haz_outer_C == pytest.approx(351.0, abs=0.5)     # the rows' HAZ used the melt onset
+    assert cal.rows[0].haz_rel_error == pytest.approx(0.0, abs=0.02)
     assert max(cal.max_abs_residual.values()) < 0.01
     # the state it was made in
     assert cal.mesh_m == SETTINGS.mesh
@@ -68,6 +70,19 @@ def test_absorptivity_above_one_is_warned():
         cal = calibrate(rows, "peek", fit=("absorptivity",), settings=SETTINGS, beta0_per_m=7000.0, xtol=1e-4)
     assert cal.absorptivity == pytest.approx(1.15, rel=0.01)
     assert cal.fitted == ["absorptivity"] and "outside" in cal.warning
+
+
+def test_haz_threshold_recovered(synthetic):
+    """The HAZ outer threshold alone, on rows whose HAZ was read at 345 C."""
+    from pbfwindow.sintering.calibration import fit_haz_threshold
+    peek = load_material("peek")
+    rows = [dict(r) for r in synthetic]
+    for r in rows:
+        mp, _ = simulate_track(peek, r["power_W"], r["speed_mm_s"], SETTINGS.model_copy(update={"haz_outer_C": 345.0}),
+                               **TRUE)
+        r["haz_mm"] = mp.haz_m * 1e3
+    T, sd = fit_haz_threshold(rows, peek, SETTINGS, **TRUE)
+    assert T == pytest.approx(345.0, abs=0.2) and sd < 0.5
 
 
 def test_bad_fit_names():

@@ -115,6 +115,7 @@ class Optics(BaseModel):
     reference_porosity: Optional[float] = Field(None, ge=0.0, lt=1.0)
     layer_thickness_m: Optional[Positive] = None
     mesh_m: Optional[tuple[Positive, Positive, Positive]] = None
+    haz_outer_C: Optional[float] = None   # the HAZ outer threshold fitted to the reference HAZ (None: melt onset)
     calibration_note: str = ""
 
 

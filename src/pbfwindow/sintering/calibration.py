@@ -6,8 +6,11 @@ E_P keeps the nominal Phi) and the absorptivity A.  `fit` names the ones fitted;
 others stay at their start values.
 
 Least squares on relative residuals of width, depth and peak temperature RISE above
-the preheat (so that the three figures weigh alike).  The HAZ is reported but not
-fitted: it depends on the outer threshold each source chose.
+the preheat (so that the three figures weigh alike).  The HAZ does not enter that fit:
+it depends on the outer threshold each source chose, which no source states.  With
+reference HAZ values, that threshold (between the preheat and the melt end) is fitted
+afterwards, alone, to the relative HAZ residuals on the fitted optics (`fit_haz_outer`):
+a definition of the HAZ that matches the reference's, which moves nothing else.
 
 * Fixed mesh layout: the fine window of a track's mesh depends on the beam (spot
   footprint, optical depth), so every evaluation of one fit pass uses the node
@@ -24,6 +27,7 @@ fitted: it depends on the outer threshold each source chose.
 from __future__ import annotations
 
 import warnings
+
 import numpy as np
 from scipy.optimize import least_squares
 
@@ -31,6 +35,7 @@ from ..errors import InputError
 from ..io import read_csv
 from ..materials import Material, load_material
 from ..schema import Number, Record
+from .melt_pool import melt_pool_metrics
 from .thermal import BedProperties
 from .track import SinteringSettings, beam_of, simulate_track
 
@@ -87,6 +92,8 @@ class Calibration(Record):
     fitted: list[str]
     relative_sd: dict[str, float]            # SD of each fitted parameter over its value
     correlation: list[list[float]]           # between the fitted parameters, in `fitted` order
+    haz_outer_C: Number(optional=True) = None    # fitted HAZ outer threshold (None: not fitted, melt onset)
+    haz_outer_sd_K: Number(ge=0, optional=True) = None
     rms_relative_residual: Number(ge=0)
     max_abs_residual: dict[str, float]       # width, depth, peak_rise, haz (when the rows have it)
     model_evaluations: int
@@ -110,11 +117,12 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
               fit=("attenuation", "spot_radius", "absorptivity"),
               settings: SinteringSettings | None = None, beta0_per_m: float = 8000.0,
               spot_radius_factor0: float = 1.0, absorptivity0: float = 1.0, xtol: float = 1e-6,
-              passes: int = 2) -> Calibration:
+              passes: int = 2, fit_haz_outer: bool | None = None) -> Calibration:
     """Fit the parameters named in `fit` to reference rows (see the module doc).
 
     xtol: the relative tolerance on the parameters; passes: fit passes, each on the
-    mesh layout of its start point (see the module doc)."""
+    mesh layout of its start point (see the module doc); fit_haz_outer: also fit the HAZ
+    outer threshold (None: when every row has a haz_mm)."""
     material = load_material(material) if isinstance(material, str) else material
     fit = _check_fit(fit)
     s = settings or SinteringSettings()
@@ -155,6 +163,12 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
                             x_scale=1.0, diff_step=1e-3, xtol=xtol, ftol=1e-3 * xtol ** 2)
         x = sol.x
     p = values(x)
+    haz_T = haz_sd = None
+    if fit_haz_outer or (fit_haz_outer is None and all(r.get("haz_mm") for r in reference)):
+        haz_T, haz_sd = fit_haz_threshold(reference, material, s, attenuation_per_m=p["attenuation"],
+                                          spot_radius_factor=p["spot_radius"], absorptivity=p["absorptivity"],
+                                          props=props)
+        s = s.model_copy(update={"haz_outer_C": haz_T})
     rows = model(p, None)          # the residuals on the mesh `sinter` builds for these optics
     res = _residuals(rows)
     m, n = len(res), len(fit)
@@ -183,6 +197,7 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
         fitted=names, relative_sd={k: float(v) for k, v in zip(names, sd)},
         correlation=[[float(c) for c in row] for row in np.nan_to_num(corr, nan=0.0)],
         rms_relative_residual=float(np.sqrt(np.mean(res ** 2))), max_abs_residual=worst,
+        haz_outer_C=haz_T, haz_outer_sd_K=haz_sd,
         model_evaluations=evals[0], mesh_m=tuple(s.mesh), reference_porosity=props.porosity,
         layer_thickness_m=s.layer_thickness_m, settings=s.model_dump(), rows=rows, warning=warn)
 
@@ -213,6 +228,30 @@ def compare_with_reference(reference: list[dict], material: Material | str, sett
     return rows
 
 
+def fit_haz_threshold(reference: list[dict], material: Material, settings: SinteringSettings,
+                      **optics) -> tuple[float, float]:
+    """The HAZ outer threshold (C) that best reproduces the reference HAZ (relative least squares,
+    one model run per row: the threshold only changes how the peak-temperature field is read),
+    and its SD (K) from the Jacobian.  optics: as for compare_with_reference."""
+    th = material.thermal
+    preheat = material.powder.preheat_C if settings.preheat_C is None else settings.preheat_C
+    for i, r in enumerate(reference, start=1):
+        if not (r.get("haz_mm") or 0) > 0:
+            raise InputError(f"reference row {i} haz_mm", r.get("haz_mm"), "must be > 0 to fit the HAZ threshold")
+    runs = [simulate_track(material, r["power_W"], r["speed_mm_s"], settings, **optics)[1] for r in reference]
+
+    def res(x):
+        return np.array([(melt_pool_metrics(run, outer_C=float(x[0]), layer_thickness_m=settings.layer_thickness_m)
+                          .haz_m * 1e3 - r["haz_mm"]) / r["haz_mm"] for r, run in zip(reference, runs)])
+
+    sol = least_squares(res, [th.melt_onset_C - 1.0], bounds=([preheat + 0.5], [th.melt_end_C - 0.5]),
+                        diff_step=1e-4, xtol=1e-8)
+    jtj = float((sol.jac.T @ sol.jac)[0, 0])
+    s2 = float(np.sum(sol.fun ** 2)) / max(len(reference) - 1, 1)
+    sd = float(np.sqrt(s2 / jtj)) if jtj > 0 else float("inf")
+    return float(sol.x[0]), sd
+
+
 def _residuals(rows: list[CalibrationRow]) -> np.ndarray:
     """The fitted residuals: relative width, depth and peak rise of every row."""
     return np.concatenate([[r.width_rel_error, r.depth_rel_error, r.peak_rise_rel_error] for r in rows])
@@ -241,7 +280,7 @@ def apply_calibration(material: Material, calibration: dict | Calibration) -> Ma
                          "must hold numeric 'attenuation_per_m' and 'absorptivity'") from None
     if not beta > 0 or not A > 0 or not k > 0:
         raise InputError("calibration", (beta, A, k), "attenuation, absorptivity and spot_radius_factor must be > 0")
-    state = {key: cal.get(key) for key in ("reference_porosity", "layer_thickness_m", "mesh_m")}
+    state = {key: cal.get(key) for key in ("reference_porosity", "layer_thickness_m", "mesh_m", "haz_outer_C")}
     if state["mesh_m"] is not None:
         state["mesh_m"] = tuple(float(v) for v in state["mesh_m"])
     return material.with_optics(beta, A, note=f"from calibration file ({cal.get('material', '?')})",

@@ -76,7 +76,7 @@ class SinteringSettings(Record):
     porosity: Number(ge=0, lt=1, optional=True) = None     # None: from the material's tap density
     preheat_C: Number(optional=True) = None                # None: the material's preheat
     ambient_C: Number(optional=True) = None                # None: the preheat (heated build chamber)
-    haz_outer_C: Number(optional=True) = None              # None: melt onset
+    haz_outer_C: Number(optional=True) = None              # None: the calibration's, else the melt onset
     dT_tol_K: Number(gt=0) = 10.0
     dwell_s: Number(ge=0) = Field(0.0, title="dwell (s)")  # extra cooling time after the scan
 
@@ -134,6 +134,13 @@ def track_setup(material: Material, power_W: float, speed_mm_s: float, s: Sinter
     mesh = track_mesh(path.bbox, s, beam, mesh_layout)
     preheat = material.powder.preheat_C if s.preheat_C is None else s.preheat_C
     return props, path, beam, mesh, preheat
+
+
+def haz_outer_of(material: Material, s: SinteringSettings) -> float | None:
+    """The HAZ outer threshold (C): the settings', else the calibrated one, else None (the melt onset)."""
+    if s.haz_outer_C is not None:
+        return s.haz_outer_C
+    return material.optics.haz_outer_C if material.optics is not None else None
 
 
 def calibration_warnings(material: Material, s: SinteringSettings) -> list[str]:
@@ -198,9 +205,9 @@ def simulate_track(material: Material | str, power_W: float, speed_mm_s: float,
         bed = bed(mesh, props)
     res = simulate(props, path, beam, mesh, preheat_C=preheat, ambient_C=s.ambient_C,
                    dT_tol_K=s.dT_tol_K, dwell_max_s=s.dwell_s if dwell_s is None else dwell_s,
-                   watch_C=s.haz_outer_C if watch_C is None else watch_C,
+                   watch_C=haz_outer_of(material, s) if watch_C is None else watch_C,
                    snapshot_times_s=(0.5 * path.end_time_s,) + tuple(snapshot_times_s), bed=bed)
-    return melt_pool_metrics(res, outer_C=s.haz_outer_C, layer_thickness_m=s.layer_thickness_m), res
+    return melt_pool_metrics(res, outer_C=haz_outer_of(material, s), layer_thickness_m=s.layer_thickness_m), res
 
 
 def _track_task(task: dict, bed: BedBuilder | None = None) -> dict:

@@ -47,6 +47,8 @@ def run(args) -> int:
     print(f"beta = {cal.attenuation_per_m:.0f} 1/m{pm('attenuation')} (penetration {cal.penetration_depth_mm:.4f} mm), "
           f"r_eff = {cal.spot_radius_mm:.4f} mm{pm('spot_radius')}, A = {cal.absorptivity:.4f}{pm('absorptivity')}; "
           f"rms relative residual {100 * cal.rms_relative_residual:.1f} % ({cal.model_evaluations} model runs)")
+    if cal.haz_outer_C is not None:
+        print(f"HAZ outer threshold {cal.haz_outer_C:.1f} C ± {cal.haz_outer_sd_K:.1f} K (fitted to the reference HAZ)")
     if len(cal.fitted) > 1:
         print("correlation (" + ", ".join(cal.fitted) + "): "
               + "; ".join(" ".join(f"{c:+.2f}" for c in row) for row in cal.correlation))
