@@ -64,8 +64,11 @@ def test_search_finds_a_thinner_layer(tmp_path):
     assert items[:2] == ["layer thickness t", "roller speed"] and "interior hatch h" in items
     for line in rec["lines"]:
         assert "e-" not in line["value"] and len(line["value"]) <= 8      # meaningful digits, no raw floats
+    sp = out["speed_spread"]          # the recipe's window at the machine's extreme speeds
+    assert {r["edge"] for r in sp["rows"]} == {"lower edge", "upper edge", "interior"}
+    assert sp["rows"][0]["speed_slow_mm_s"] == pytest.approx(500.0)
     study = {"software": "pbfwindow test", "wall_s": 1.0, "material": "peek", "case": case.model_dump(),
              "notes": notes, "spreading": {"window": win.model_dump(), "rows": [], "files": {}}, **out}
     html = (tmp_path / "r.html").write_text("") or write_report(study, tmp_path / "r.html").read_text()
     assert html.index("What to print") < html.index("Stage 1: spreading")
-    assert "is invalid" not in html
+    assert "is invalid" not in html and "P and v apart at equal E_P" in html

@@ -26,6 +26,9 @@ from ..io import out_dir as make_out_dir
 from ..materials import load_material
 from ..sintering.calibration import apply_calibration
 from ..sintering.laser import DEFAULT_MACHINE
+from ..sintering.melt_pool import MeltPoolRow
+from ..sintering.speed_spread import speed_spread
+from ..sintering.window import LaserWindow
 from ..sintering.track import DEFAULT_MESH, SinteringSettings, run_sinter
 from ..spreading.study import run_spreading_study
 from ..spreading.window import SpreadingWindow
@@ -60,6 +63,8 @@ class SinteringSection(BaseModel):
     reference_density_source: Optional[str] = None
     # when the optimal layer has no contour or interior point, try the other acceptable layers
     search_recipe: bool = True
+    # P and v apart at equal E_P: the recipe's window edges at the machine's extreme speeds
+    speed_spread: bool = True
     calibration: Optional[str] = None
     fallback_layer_thickness_mm: float = Field(0.13, gt=0)
     haz_outer_C: Optional[float] = None
@@ -177,11 +182,30 @@ def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dic
         if "error" in stage2[name]:
             notes.append(f"Sintering ({name} porosity {porosity:.3f}): {stage2[name]['error']}")
     recipe = _recipe(case, mat, win1, stage2, variants[0][0], t_opt, root, progress)
+    spread = _speed_spread(case, mat, recipe, stage2, root, progress, notes) if case.sintering.speed_spread else None
     hetero = {}
     if case.sintering.heterogeneous:
         hetero = _heterogeneous_stage(case, mat, rows1, win1, root, progress, notes, handoff)
     return {"layer_thickness_mm": t_opt, "packing_fraction": pf, "handoff": handoff, "sintering": stage2,
-            "recipe": recipe.model_dump(), "heterogeneous": hetero}
+            "recipe": recipe.model_dump(), "speed_spread": spread, "heterogeneous": hetero}
+
+
+def _speed_spread(case: StudyCase, mat, recipe: Recipe, stage2: dict, root, progress, notes) -> dict | None:
+    """speed_spread on the window the recipe comes from (None without a window)."""
+    key = next((k for k, v in stage2.items() if k.startswith("recipe_")), recipe.bed)
+    s2 = stage2.get(key) or {}
+    if "window" not in s2 or recipe.layer is None:
+        return None
+    s = SinteringSettings(layer_thickness_m=recipe.layer.layer_thickness_mm * 1e-3, mesh=case.sintering.mesh,
+                          porosity=s2["porosity"], haz_outer_C=case.sintering.haz_outer_C)
+    try:
+        sp = speed_spread(mat, LaserWindow.model_validate(s2["window"]),
+                          [MeltPoolRow.model_validate(r) for r in s2["rows"]], s, case.machine.model_dump(),
+                          store_dir=inside(root, "speed_spread_points"), progress=progress)
+    except InputError as exc:
+        notes.append(f"P and v apart at equal E_P: not run ({exc})")
+        return None
+    return sp.model_dump()
 
 
 def _recipe(case: StudyCase, mat, win1: SpreadingWindow, stage2: dict, bed: str, t_opt: float, root,
