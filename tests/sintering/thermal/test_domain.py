@@ -9,7 +9,7 @@ from pbfwindow.sintering.thermal import BedProperties, build_mesh, simulate, sin
 
 @pytest.mark.parametrize("P,v", [(25.0, 2.0), (16.0, 1.0)])
 def test_margin_doubled(peek, P, v):
-    s = SinteringSettings()
+    s = SinteringSettings(mesh="reference")   # the margin does not depend on the fine mesh
     beam = beam_of(peek, s)
     props = BedProperties.from_material(peek)
     path = single_track(P, v, 2.4e-3)

@@ -12,7 +12,7 @@ from pbfwindow.sintering.thermal.source import depth_profile, step_loads
 def test_balance_full_model(peek):
     """Consolidation, T-dependent k, radiation + convection: balance to 1e-9 and source to 1 %."""
     P, v = 25.0, 2000.0
-    mp, res = simulate_track(peek, P, v, SinteringSettings(dwell_s=1e-3))
+    mp, res = simulate_track(peek, P, v, SinteringSettings(dwell_s=1e-3, mesh="reference"))
     e = res.energy
     assert abs(e["imbalance_J"]) < 1e-9 * e["delivered_J"]
     assert e["top_loss_J"] > 0

@@ -19,7 +19,7 @@ def add_arguments(p):
     p.add_argument("--out", default="pbfwindow-demo", metavar="DIR", help="output folder (default pbfwindow-demo)")
     p.add_argument("--workers", type=int, default=None, help="Dask workers (default: one per core)")
     p.add_argument("--sintering-only", action="store_true",
-                   help="only the sintering stage on the homogeneous tap-density bed (seconds)")
+                   help="only the sintering stage on the homogeneous tap-density bed (about a minute)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -30,7 +30,7 @@ def demo_case():
 
 def run(args) -> int:
     if args.sintering_only:
-        print("PEEK, layer 0.13 mm, preheat 330 C, 10 (P, v) tracks on the reference mesh")
+        print("PEEK, layer 0.13 mm, preheat 330 C, 10 (P, v) tracks on the default (converged) mesh")
         res = run_sinter("peek", out_dir=args.out, progress=not args.quiet)
         print(f"{len(res.rows)} tracks in {res.wall_s:.1f} s")
         print_window(res.window, res.files)

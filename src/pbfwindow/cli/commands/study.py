@@ -64,6 +64,11 @@ def print_study(study):
         if hw is not None:
             print(f"   (homogeneous bed of the same t and porosity: window E_P = "
                   f"{hw['bounds']['energy_density_min_J_mm2']:.5f} .. {hw['bounds']['energy_density_max_J_mm2']:.5f} J/mm2)")
+    rec = study.get("recipe")
+    if rec:
+        print("=== what to print" + ("" if rec["found"] else ": nothing printable found") + f" ({rec['reason']})")
+        for line in rec["lines"]:
+            print(f"  {line['item']:20s} {line['value']:>8s} {line['unit']:5s}  {line['source']}")
     for n in study["notes"]:
         print("note:", n)
     print(f"report: {study['files']['report_html']}")
