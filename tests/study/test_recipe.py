@@ -30,6 +30,13 @@ def test_candidates_thinner_first_then_thicker():
     first = candidate_layers(w, 0.13)[0]
     assert "smallest acceptable" in first.source and first.packing_fraction == pytest.approx(0.42)
     assert "by 4 %" in first.margin          # density 4 % above its minimum: the tightest criterion
+    # a layer rejected by 2.5 % on roughness comes last, flagged; one rejected by 30 % not at all
+    near = _point(0.2, 0.13, 0.41, ok=False) | {"surface_sq_um_mean": 33.3, "surface_sq_max_um": 32.5}
+    far = _point(0.2, 0.12, 0.41, ok=False) | {"surface_sq_um_mean": 40.0, "surface_sq_max_um": 30.0}
+    w2 = w.model_copy(update={"points": w.points + [near, far]})
+    last = candidate_layers(w2, 0.13)[-1]
+    assert (last.speed_m_s, last.layer_thickness_mm) == (0.2, 0.13) and "last resort" in last.source
+    assert "2.5 % beyond" in last.margin and len(candidate_layers(w2, 0.13)) == 7
     none = SpreadingWindow(material="peek", criteria=WindowCriteria(), reason="too rough")
     (fb,) = candidate_layers(none, 0.13)
     assert fb.layer_thickness_mm == 0.13 and "too rough" in fb.source

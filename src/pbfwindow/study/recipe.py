@@ -7,8 +7,9 @@ onset, or an energy density the machine cannot reach), the other acceptable laye
 stage 1 are tried, the thinner ones first (nearest first: a thinner layer needs less
 depth, so less energy and a cooler pool), then the thicker ones; on each, the laser
 parameters already span the machine's limits (the fastest speed the limits allow at
-each energy density).  The first layer with both points is the recipe; when none has
-them, the report says why for each.
+each energy density).  As a last resort come the layers stage 1 rejected by at most
+NEAR_MISS (10 %) of a limit, the nearest miss first, flagged as such.  The first layer
+with both points is the recipe; when none has them, the report says why for each.
 
 Every number of a recipe comes with where it comes from and its margin to the
 nearest constraint, rounded to the digits that mean something (P to 0.1 W, v to
@@ -47,7 +48,10 @@ class RecipeLine(BaseModel):
 
 
 class Recipe(BaseModel):
-    """What to print (found), or the nearest thing and why nothing printable was found."""
+    """What to print (found), or the nearest thing and why nothing printable was found.
+
+    found=False with lines: the nearest printable recipe is on another stage-2 bed (porosity
+    variant) than the default one; the reason says why and what it assumes."""
 
     found: bool
     layer: Optional[LayerChoice] = None
@@ -58,8 +62,12 @@ class Recipe(BaseModel):
     tried: list[dict] = []        # {layer_thickness_mm, speed_m_s, outcome}
 
 
-def _layer_margin(p: dict) -> str:
-    """The acceptance criterion of stage 1 that this layer passes by the least, in words."""
+#: A layer stage 1 rejected is tried as a last resort when it misses its criteria by at most this much.
+NEAR_MISS = 0.10
+
+
+def _criteria_margins(p: dict) -> dict[str, float]:
+    """Relative margin of a stage-1 point to each acceptance limit (negative: violated)."""
     m = {}
     if p.get("density_min_g_cm3"):
         m["density above its minimum"] = p["density_mean_g_cm3_mean"] / p["density_min_g_cm3"] - 1.0
@@ -67,9 +75,17 @@ def _layer_margin(p: dict) -> str:
         m["density SD below its maximum"] = 1.0 - p["density_sd_g_cm3_mean"] / p["density_sd_max_g_cm3"]
     if p.get("surface_sq_max_um"):
         m["roughness Sq below its maximum"] = 1.0 - p["surface_sq_um_mean"] / p["surface_sq_max_um"]
+    return m
+
+
+def _layer_margin(p: dict) -> str:
+    """The acceptance criterion of stage 1 that this layer passes (or misses) by the least, in words."""
+    m = _criteria_margins(p)
     if not m:
         return ""
     k = min(m, key=m.get)
+    if m[k] < 0:
+        return f"misses stage 1's limit: {k.split(' ')[0]} {100 * -m[k]:.1f} % beyond it"
     return f"{k} by {100 * m[k]:.0f} %"
 
 
@@ -97,6 +113,16 @@ def candidate_layers(window: SpreadingWindow | dict, fallback_mm: float) -> list
     thicker = sorted((x for x in others if x[1] >= t0 - _TOL), key=lambda x: (x[1], abs(x[0] - u0) > _TOL, -x[0]))
     out += [choice(u, t, "stage 1: acceptable, thinner than the optimal layer") for u, t in thinner]
     out += [choice(u, t, "stage 1: acceptable, thicker than the optimal layer") for u, t in thicker]
+    # last resort: layers stage 1 rejected by a small margin, the nearest miss first (then thinner)
+    near = []
+    for p in w.points:
+        if p.get("acceptable", False):
+            continue
+        m = _criteria_margins(p)
+        worst = -min(m.values()) if m else float("inf")
+        if 0 < worst <= NEAR_MISS:
+            near.append((worst, p["layer_thickness_mm"], p["speed_m_s"]))
+    out += [choice(u, t, "stage 1: rejected, but by a small margin (last resort)") for _, t, u in sorted(near)]
     return out
 
 
@@ -183,8 +209,8 @@ def recipe_lines(w: dict, layer: LayerChoice, machine: dict) -> list[RecipeLine]
 
 
 def make_recipe(s2: dict, layer: LayerChoice, machine: dict, bed: str, reason: str,
-                tried: list[dict]) -> Recipe:
-    if printable(s2):
-        return Recipe(found=True, layer=layer, bed=bed, porosity=s2.get("porosity"),
-                      lines=recipe_lines(s2["window"], layer, machine), reason=reason, tried=tried)
-    return Recipe(found=False, layer=layer, bed=bed, porosity=s2.get("porosity"), reason=reason, tried=tried)
+                tried: list[dict], found: bool | None = None) -> Recipe:
+    """The recipe of a stage-2 result on a layer; found: default whether it is printable."""
+    ok = printable(s2)
+    return Recipe(found=ok if found is None else found, layer=layer, bed=bed, porosity=s2.get("porosity"),
+                  lines=recipe_lines(s2["window"], layer, machine) if ok else [], reason=reason, tried=tried)

@@ -217,11 +217,14 @@ def _what_to_print_section(study: dict) -> str:
         parts.append(_table(rec["lines"], ["item", "value", "unit", "source", "margin"]))
         if lay.get("packing_fraction") is not None:
             parts.append(f"<p>Layer packing fraction {lay['packing_fraction']:.3f}.</p>")
+    elif rec.get("lines"):
+        parts.append("<p class='note'>Nothing printable on the default bed. " + html.escape(rec["reason"]) + "</p>")
+        parts.append(_table(rec["lines"], ["item", "value", "unit", "source", "margin"]))
     else:
         parts.append("<p class='note'>Nothing printable was found. " + html.escape(rec["reason"]) + "</p>")
     if len(rec.get("tried", [])) > 1:
         parts.append(_folded(f"{len(rec['tried'])} layers tried", _table(
-            rec["tried"], ["layer_thickness_mm", "speed_m_s", "outcome"]), None, "."))
+            rec["tried"], ["layer_thickness_mm", "speed_m_s", "porosity", "outcome"], {"porosity": ".3f"}), None, "."))
     return "\n".join(parts)
 
 

@@ -134,6 +134,9 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
     return study
 
 
+#: Layers of one thickness whose porosities differ by less than this give the same stage-2 outcome.
+SAME_POROSITY = 0.01
+
 VARIANTS = {"relative": ("relative",), "measured": ("measured",), "tap": ("tap",),
             "both": ("relative", "measured"), "all": ("relative", "measured", "tap")}
 
@@ -214,7 +217,7 @@ def _recipe(case: StudyCase, mat, win1: SpreadingWindow, stage2: dict, bed: str,
     layers = candidate_layers(win1, case.sintering.fallback_layer_thickness_mm)
     first = stage2[bed]
     machine = case.machine.model_dump()
-    tried = [{"layer_thickness_mm": t_opt, "speed_m_s": layers[0].speed_m_s,
+    tried = [{"layer_thickness_mm": t_opt, "speed_m_s": layers[0].speed_m_s, "porosity": first["porosity"],
               "outcome": "printable" if printable(first) else plain_reason(first, t_opt)}]
     if printable(first) or not case.sintering.search_recipe:
         return make_recipe(first, layers[0], machine, bed, "the optimal layer of stage 1" if printable(first)
@@ -223,21 +226,33 @@ def _recipe(case: StudyCase, mat, win1: SpreadingWindow, stage2: dict, bed: str,
         t = layer.layer_thickness_mm
         pf = layer.packing_fraction
         porosity = (_variants(case, mat, pf)[0][0][1]) if pf is not None else mat.porosity
+        twin = next((x for x in tried if abs(x["layer_thickness_mm"] - t) < 1e-9
+                     and abs(x.get("porosity", -1.0) - porosity) < SAME_POROSITY), None)
+        if twin is not None:   # the same thickness at (nearly) the same porosity: the same outcome
+            tried.append({"layer_thickness_mm": t, "speed_m_s": layer.speed_m_s, "porosity": porosity,
+                          "outcome": f"as at u = {twin['speed_m_s']:g} m/s (porosity within {SAME_POROSITY:g})"})
+            continue
         s = SinteringSettings(layer_thickness_m=t * 1e-3, mesh=case.sintering.mesh, porosity=porosity,
                               haz_outer_C=case.sintering.haz_outer_C)
         tag = f"t{t:g}mm_u{layer.speed_m_s:g}" if layer.speed_m_s is not None else f"t{t:g}mm"
         s2 = {"porosity": porosity, **_sinter_or_report(mat, case, s, inside(root, f"sintering_recipe_{tag}"),
                                                         progress, None, None)}
         ok = printable(s2)
-        tried.append({"layer_thickness_mm": t, "speed_m_s": layer.speed_m_s,
+        tried.append({"layer_thickness_mm": t, "speed_m_s": layer.speed_m_s, "porosity": porosity,
                       "outcome": "printable" if ok else plain_reason(s2, t)})
         if ok:
             stage2[f"recipe_{tag}"] = s2
             return make_recipe(s2, layer, machine, bed, f"nearest printable layer: the optimal layer has none "
                                f"({tried[0]['outcome']})", tried)
-    return make_recipe(first, layers[0], machine, bed, "no acceptable layer of stage 1 gives both a contour and "
-                       "an interior point within the machine limits: " + "; ".join(
-                           f"t = {x['layer_thickness_mm']:g} mm: {x['outcome']}" for x in tried), tried)
+    why = ("no layer of stage 1 gives both a contour and an interior point within the machine limits on the "
+           f"{bed} bed: " + "; ".join(f"t = {x['layer_thickness_mm']:g} mm: {x['outcome']}" for x in tried))
+    # the nearest feasible: the optimal layer on another of the stage-2 beds, said as such
+    for name, s2 in stage2.items():
+        if name != bed and not name.startswith("recipe_") and printable(s2):
+            return make_recipe(s2, layers[0], machine, name, f"{why}. Nearest feasible: the optimal layer on the "
+                               f"{name} bed (porosity {s2['porosity']:.3f}: {s2.get('porosity_reason', '')})",
+                               tried, found=False)
+    return make_recipe(first, layers[0], machine, bed, why, tried)
 
 
 def pick_layers(rows: list[dict], window: SpreadingWindow | dict,

@@ -66,7 +66,8 @@ def print_study(study):
                   f"{hw['bounds']['energy_density_min_J_mm2']:.5f} .. {hw['bounds']['energy_density_max_J_mm2']:.5f} J/mm2)")
     rec = study.get("recipe")
     if rec:
-        print("=== what to print" + ("" if rec["found"] else ": nothing printable found") + f" ({rec['reason']})")
+        head = "" if rec["found"] else (": nearest feasible" if rec["lines"] else ": nothing printable found")
+        print(f"=== what to print{head} ({rec['reason']})")
         for line in rec["lines"]:
             print(f"  {line['item']:20s} {line['value']:>8s} {line['unit']:5s}  {line['source']}")
     for n in study["notes"]:
