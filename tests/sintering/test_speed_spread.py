@@ -1,0 +1,44 @@
+"""P and v apart at equal E_P (pbfwindow.sintering.speed_spread)."""
+
+import pytest
+
+from pbfwindow.errors import InputError
+from pbfwindow.sintering.speed_spread import BEYOND_UPPER, speed_spread
+from pbfwindow.sintering.track import SinteringSettings, run_sinter
+
+COARSE = SinteringSettings(track_length_m=1.8e-3, mesh=(60e-6, 60e-6, 40e-6))
+MACHINE = {"power_min_W": 1.0, "power_max_W": 50.0, "speed_min_mm_s": 1000.0, "speed_max_mm_s": 5000.0}
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    return run_sinter("peek", settings=COARSE, progress=False, plots=False)
+
+
+@pytest.mark.slow
+def test_slow_scans_run_cooler_at_equal_energy_density(sweep):
+    """At one E_P a slow scan gives conduction more time: its peak temperature is lower."""
+    sp = speed_spread("peek", sweep.window, sweep.rows, COARSE, MACHINE)
+    assert {r.edge for r in sp.rows} == {"lower edge", "upper edge", "interior"}
+    e_top = BEYOND_UPPER * sweep.window.bounds.energy_density_max_J_mm2
+    for r in sp.rows:
+        assert r.speed_slow_mm_s == pytest.approx(1000.0)
+        assert r.speed_fast_mm_s == pytest.approx(min(5000.0, 50.0 / (e_top * 0.6)))
+        assert r.peak_temperature_fast_C > r.peak_temperature_slow_C + 1.0
+        assert r.peak_temperature_spread_K == pytest.approx(r.peak_temperature_fast_C - r.peak_temperature_slow_C)
+    # the hotter the pool, the steeper its gradients: the spread grows from the lower to the upper edge
+    by = {r.edge: r.peak_temperature_spread_K for r in sp.rows}
+    assert by["lower edge"] < by["interior"] < by["upper edge"]
+    assert len(sp.tracks) == 8
+    # the spread exceeds the E_P fits' residual here, so the window comes from the tracks at each speed
+    assert sp.exceeds_fit_residual and [w.speed_mm_s for w in sp.pv_window] == [r.speed_slow_mm_s,
+                                                                               r.speed_fast_mm_s]
+    for w in sp.pv_window:
+        assert w.power_min_W < w.power_max_W
+        e_lo, e_hi = (p / (0.6 * w.speed_mm_s) for p in (w.power_min_W, w.power_max_W))
+        assert 0.5 * sweep.window.bounds.energy_density_min_J_mm2 < e_lo < e_hi
+
+
+def test_needs_a_speed_range(sweep):
+    with pytest.raises(InputError, match="speed"):
+        speed_spread("peek", sweep.window, sweep.rows, COARSE, {"power_max_W": 50.0})
