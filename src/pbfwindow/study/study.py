@@ -188,7 +188,7 @@ def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dic
     spread = _speed_spread(case, mat, recipe, stage2, root, progress, notes) if case.sintering.speed_spread else None
     hetero = {}
     if case.sintering.heterogeneous:
-        hetero = _heterogeneous_stage(case, mat, rows1, win1, root, progress, notes, handoff)
+        hetero = _heterogeneous_stage(case, mat, rows1, win1, root, progress, notes)
     return {"layer_thickness_mm": t_opt, "packing_fraction": pf, "handoff": handoff, "sintering": stage2,
             "recipe": recipe.model_dump(), "speed_spread": spread, "heterogeneous": hetero}
 
@@ -314,7 +314,7 @@ def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_s
         return {"error": str(exc), "rows": read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []}
 
 
-def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes, handoff: dict | None) -> dict:
+def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes) -> dict:
     """Sinter sweeps on the mapped spread layers (optimal and poor), each with its own window."""
     out = {}
     sm = None if case.sintering.smoothing_mm is None else case.sintering.smoothing_mm * 1e-3
