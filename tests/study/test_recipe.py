@@ -74,6 +74,8 @@ def test_search_finds_a_thinner_layer(tmp_path):
     sp = out["speed_spread"]          # the recipe's window at the machine's extreme speeds
     assert {r["edge"] for r in sp["rows"]} == {"lower edge", "upper edge", "interior"}
     assert sp["rows"][0]["speed_slow_mm_s"] == pytest.approx(500.0)
+    if sp["exceeds_fit_residual"]:     # the recipe then also gives the (v, P) points from the tracks
+        assert any("(tracks)" in line["item"] for line in rec["lines"])
     study = {"software": "pbfwindow test", "wall_s": 1.0, "material": "peek", "case": case.model_dump(),
              "notes": notes, "spreading": {"window": win.model_dump(), "rows": [], "files": {}}, **out}
     html = (tmp_path / "r.html").write_text("") or write_report(study, tmp_path / "r.html").read_text()

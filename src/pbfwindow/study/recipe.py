@@ -172,9 +172,11 @@ def recipe_lines(w: dict, layer: LayerChoice, machine: dict) -> list[RecipeLine]
         pmax = machine.get("power_max_W")
         parts = []
         if pmax:
-            parts.append(f"{pmax - p['power_W']:.1f} W below the power limit")
+            dp = pmax - p["power_W"]
+            parts.append("at the power limit" if dp < 0.05 else f"{dp:.1f} W below the power limit")
         if vmax:
-            parts.append(f"{vmax - p['speed_mm_s']:.0f} mm/s below the speed limit")
+            dv = vmax - p["speed_mm_s"]
+            parts.append("at the speed limit" if dv < 0.5 else f"{dv:.0f} mm/s below the speed limit")
         return "; ".join(parts)
 
     edge = {"depth_max": "d = 2 t", "peak_temperature_max": "the decomposition onset",
@@ -214,3 +216,27 @@ def make_recipe(s2: dict, layer: LayerChoice, machine: dict, bed: str, reason: s
     ok = printable(s2)
     return Recipe(found=ok if found is None else found, layer=layer, bed=bed, porosity=s2.get("porosity"),
                   lines=recipe_lines(s2["window"], layer, machine) if ok else [], reason=reason, tried=tried)
+
+
+def with_speed_spread(recipe: Recipe, spread: dict | None) -> Recipe:
+    """The recipe with the (v, P) points from the tracks at the fastest speed, when P and v apart
+    at equal E_P move T_max or d by more than the E_P fits' residual (sintering.speed_spread)."""
+    if not spread or not spread.get("exceeds_fit_residual") or not recipe.lines or not spread.get("pv_window"):
+        return recipe
+    fast = spread["pv_window"][-1]
+    if fast.get("power_max_W") is None:
+        return recipe
+    worst = max(spread["rows"], key=lambda r: abs(r["peak_temperature_spread_K"]))
+    why = (f"at equal E_P, T_max moves {worst['peak_temperature_spread_K']:+.0f} K from {worst['speed_slow_mm_s']:.0f} "
+           f"to {worst['speed_fast_mm_s']:.0f} mm/s at the {worst['edge']}, more than the E_P fits' "
+           f"{spread['peak_temperature_fit_rms_K']:.1f} K residual")
+    v = fast["speed_mm_s"]
+    extra = [RecipeLine(item=f"contour P at v = {v:.0f} mm/s (tracks)", value=f"{fast['power_max_W']:.1f}", unit="W",
+                        source=f"the upper edge of the window from the tracks at that speed ({why})",
+                        margin="on the window's upper edge at that speed")]
+    if fast.get("interior_power_W"):
+        extra.append(RecipeLine(item=f"interior P at v = {v:.0f} mm/s (tracks)", value=f"{fast['interior_power_W']:.1f}",
+                                unit="W", source="d = 1.5 t from the tracks at that speed",
+                                margin=f"{fast['power_max_W'] - fast['interior_power_W']:.1f} W below the upper edge, "
+                                       f"{fast['interior_power_W'] - fast['power_min_W']:.1f} W above the lower edge"))
+    return recipe.model_copy(update={"lines": recipe.lines + extra})

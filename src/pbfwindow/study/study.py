@@ -32,7 +32,7 @@ from ..sintering.window import LaserWindow
 from ..sintering.track import DEFAULT_MESH, SinteringSettings, run_sinter
 from ..spreading.study import run_spreading_study
 from ..spreading.window import SpreadingWindow
-from .recipe import Recipe, candidate_layers, make_recipe, plain_reason, printable
+from .recipe import Recipe, candidate_layers, make_recipe, plain_reason, printable, with_speed_spread
 from .report import write_report
 
 
@@ -186,6 +186,7 @@ def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dic
             notes.append(f"Sintering ({name} porosity {porosity:.3f}): {stage2[name]['error']}")
     recipe = _recipe(case, mat, win1, stage2, variants[0][0], t_opt, root, progress)
     spread = _speed_spread(case, mat, recipe, stage2, root, progress, notes) if case.sintering.speed_spread else None
+    recipe = with_speed_spread(recipe, spread)
     hetero = {}
     if case.sintering.heterogeneous:
         hetero = _heterogeneous_stage(case, mat, rows1, win1, root, progress, notes)
