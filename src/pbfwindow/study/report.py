@@ -75,7 +75,8 @@ def write_report(study: dict, path) -> Path:
              "value": f"{c['energy_density_J_mm2']:.4f}, {c['beam_offset_mm']:.2f}"},
             {"quantity": f"[{name}] interior E_P (J/mm²), max hatch (mm)", "value": i_text},
             {"quantity": f"[{name}] contour P (W) at v (mm/s)", "value": _pv(c)},
-            {"quantity": f"[{name}] interior P (W) at v (mm/s)", "value": _pv(i)},
+            {"quantity": f"[{name}] interior P (W) at v (mm/s)",
+             "value": _pv(i) if i.get("feasible", True) else "none (no interior point)"},
         ]
     parts.append(_table(summary, ["quantity", "value"]))
     parts.append("<h2>Stage 1: spreading</h2>")

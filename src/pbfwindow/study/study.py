@@ -245,8 +245,8 @@ def _recipe(case: StudyCase, mat, win1: SpreadingWindow, stage2: dict, bed: str,
             stage2[f"recipe_{tag}"] = s2
             return make_recipe(s2, layer, machine, bed, f"nearest printable layer: the optimal layer has none "
                                f"({tried[0]['outcome']})", tried)
-    why = ("no layer of stage 1 gives both a contour and an interior point within the machine limits on the "
-           f"{bed} bed: " + "; ".join(f"t = {x['layer_thickness_mm']:g} mm: {x['outcome']}" for x in tried))
+    why = (f"No layer of stage 1 gives both a contour and an interior point within the machine limits on the {bed} "
+           f"bed ({len(tried)} tried, listed below); on the optimal layer: {tried[0]['outcome']}")
     # the nearest feasible: the optimal layer on another of the stage-2 beds, said as such
     for name, s2 in stage2.items():
         if name != bed and not name.startswith("recipe_") and printable(s2):
