@@ -43,7 +43,8 @@ def test_recovers_beta_spot_radius_and_absorptivity(synthetic):
     assert cal.spot_radius_mm == pytest.approx(0.27, rel=0.01)
     assert cal.absorptivity == pytest.approx(0.95, rel=0.01)
     assert cal.rms_relative_residual < 0.005
-    assert cal.haz_outer_C == pytest.approx(351.0, abs=0.5)     # the rows' HAZ used the melt onset
+    # the rows' HAZ was read at the shipped material's threshold: recovered
+    assert cal.haz_outer_C == pytest.approx(load_material("peek").optics.haz_outer_C, abs=0.3)
     assert cal.rows[0].haz_rel_error == pytest.approx(0.0, abs=0.02)
     assert max(cal.max_abs_residual.values()) < 0.01
     # the state it was made in
@@ -65,7 +66,7 @@ def test_recovers_beta_spot_radius_and_absorptivity(synthetic):
 
 
 def test_absorptivity_above_one_is_warned():
-    rows = _rows(attenuation_per_m=7000.0, absorptivity=1.15)
+    rows = _rows(attenuation_per_m=7000.0, absorptivity=1.15, spot_radius_factor=1.0)
     with pytest.warns(UserWarning, match="outside the physical range"):
         cal = calibrate(rows, "peek", fit=("absorptivity",), settings=SETTINGS, beta0_per_m=7000.0, xtol=1e-4)
     assert cal.absorptivity == pytest.approx(1.15, rel=0.01)
