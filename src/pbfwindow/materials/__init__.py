@@ -11,10 +11,10 @@ import tomllib
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Any, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
 from ..errors import InputError, from_validation
 from ..schema import FINITE_INPUT, Number
@@ -99,11 +99,24 @@ class Powder(BaseModel):
 
 
 class Optics(BaseModel):
-    """Laser absorption of the powder bed (METHOD 3.2): calibrated, not published."""
+    """Laser absorption of the powder bed (METHOD 3.2): calibrated, not published.
+
+    spot_radius_factor: the source's effective Gaussian radius over the nominal one
+    (Phi / 2): a source-SHAPE parameter only, E_P keeps the nominal Phi (METHOD 4).
+    The state the calibration was made in (all optional, written by `pbfwindow
+    calibrate`): reference_porosity (the bed's porosity; the attenuation belongs to
+    that solid fraction, see pbfwindow.coupling.handoff), layer_thickness_m and the
+    fine mesh spacings mesh_m (dx, dy, dz) it was fitted on.
+    """
 
     model_config = FINITE_INPUT
     attenuation_per_m: Number(ge=1.0, le=1e9)    # penetration depth 1 nm .. 1 m
     absorptivity: Number(gt=0.0, le=2.0)
+    spot_radius_factor: Number(gt=0.2, le=3.0) = 1.0
+    reference_porosity: Number(ge=0.0, lt=1.0, optional=True) = None
+    layer_thickness_m: Number(gt=0.0, le=5e-3, optional=True) = None
+    mesh_m: Optional[tuple[Positive, Positive, Positive]] = None
+    haz_outer_C: Number(gt=0.0, lt=3000.0, optional=True) = None   # the HAZ outer threshold fitted to the reference HAZ (None: melt onset)
     calibration_note: str = ""
 
 
@@ -137,10 +150,13 @@ class Material(BaseModel):
         return (self.thermal.melt_end_C, self.thermal.decomposition_C)
 
     def with_optics(self, attenuation_per_m: float, absorptivity: float, note: str = "",
-                    where: str = "optics.") -> "Material":
-        """The material with these optics; a value out of range is an InputError named `where` + field."""
+                    where: str = "optics.", **state) -> "Material":
+        """The material with these optics; state: the other Optics fields (spot_radius_factor,
+        reference_porosity, layer_thickness_m, mesh_m, haz_outer_C).  A value out of range is
+        an InputError named `where` + field."""
         try:
-            optics = Optics(attenuation_per_m=attenuation_per_m, absorptivity=absorptivity, calibration_note=note)
+            optics = Optics(attenuation_per_m=attenuation_per_m, absorptivity=absorptivity,
+                            calibration_note=note, **state)
         except ValidationError as exc:
             raise from_validation(exc, where) from None
         return self.model_copy(update={"optics": optics})
