@@ -42,12 +42,12 @@ from typing import Annotated, Any, Iterable, Literal, Mapping, Optional
 
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
-from scipy.special import stdtrit
 
 from ..errors import InputError, from_validation
 from ..io import existing_file, read_csv
 from ..materials import load_material
 from ..schema import Number, Record
+from ..stats import student_t_975
 
 KEY_COLUMNS = ("material", "speed_m_s", "layer_thickness_mm", "seed")
 METRIC_COLUMNS = ("density_mean_g_cm3", "density_sd_g_cm3", "packing_fraction",
@@ -154,11 +154,6 @@ def spreading_rows(rows: Iterable[Mapping]) -> list[dict]:
     if not out:
         raise InputError("spreading table", "[]", "has no rows")
     return out
-
-
-def student_t_975(dof: int) -> float:
-    """Two-sided 95 % Student t quantile t_{0.975, dof} (scipy.stats.t.ppf's own function)."""
-    return float(stdtrit(dof, 0.975))
 
 
 def aggregate_seeds(rows: Iterable[Mapping], metrics: Iterable[str] | None = None) -> list[dict]:

@@ -1,0 +1,300 @@
+"""Poured bulk density of the simulated powder (in the manner of ISO 60 / ASTM D7481).
+
+The same particles as the spreading runs (same PSD and truncation, same DEM species,
+contact law, pair parameters, shear modulus, fibre coarse-graining and time-step rule,
+built by the spreading factory `make_powder`) are poured into a cup, left to settle
+and measured:
+
+* **Cup.** Bottom: the substrate plane z = 0.  y: periodic (width `cup_width_m`), so
+  there is no wall across y.  x: two flat walls at x = 0 and x = cup_length_m, each a
+  square lattice of fixed spheres (radius r_w, spacing r_w: neighbours overlap, the
+  lattice holes are closed, the surface undulates by 0.29 r_w) that interact with the
+  powder through the METHOD's *wall* parameters (glass: no adhesion, mu = 0.1429), as
+  the substrate does.  The engine has no plane side walls, hence the lattice.
+* **Pour.** The powder is first placed overlap-free by the factory's sequential
+  deposition in the cup, then that column is stretched vertically by `rain_stretch`
+  (distances only grow: still overlap-free) into a sparse rain (solid fraction about
+  0.3 / stretch) and every body is given the downward speed sqrt(2 g h) of a fall from
+  the funnel outlet (ISO 60: 20-30 mm above the cup; `drop_height_m`).  Each particle
+  reaches the growing bed at about that speed, one after the other, as in a pour.
+* **Settle.** Gravity and cohesion act until the mean kinetic energy per body falls
+  below `ke_fraction` x (m g D50) of a median particle, at least `min_settle_time_s`
+  after the last body landed.
+* **Measure (strike-off).** The bulk density is the mass inside a measuring box divided
+  by its volume: x at least `wall_margin_d90` D90 away from either wall (no wall
+  effect), the whole periodic width in y, z from `bottom_margin_d90` D90 above the
+  bottom (no ordered wall layer) up to the strike-off height `top_margin_d90` D90 below
+  the 5th percentile of the top surface over the box (every column is full up to the
+  strike-off).  Spheres cut by a face contribute exactly the part of their volume
+  inside the box (the layer analysis' exact sphere-box volumes), so nothing is
+  counted by centre.  The packing profile phi(z) over the same x-y box is reported
+  too: a flat profile between the margins shows the box is bulk.
+
+What differs from the real test, and is reported: the cup is millimetre-sized, so the
+overburden at the measuring height is a few pascal against about 100 Pa in a 100 mL
+ISO cup (`overburden_Pa`); a cohesive powder compacts under that difference, so the
+simulated poured density is a lower bound of what the same spheres would give in a
+full-size cup.  `gravity_factor` > 1 raises gravity during the settle only (a
+centrifuge), to show that sensitivity.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..errors import InputError
+from ..materials import load_material
+from .dem import SpreadCase, load_dem, pair_table, rayleigh_time_step
+from .dem.engine import GRAVITY, Dem, Walls
+from .dem.factory import deposit
+from .dem.spread import _coarse_grain_scale, _species_psds, make_powder
+from .layer.geometry import height_map, region_masses
+
+#: guess of the poured solid fraction, to size the powder mass for the fill height
+PACKING_GUESS = 0.35
+#: mean overburden of a 100 mL ISO 60 cup (about 40 mm deep, filled at ~0.35 g/cm3): rho g H / 2
+ISO60_CUP_DEPTH_M = 0.040
+
+
+class BulkDensitySettings(BaseModel):
+    """Every input of one simulated poured bulk-density test (SI units)."""
+
+    model_config = ConfigDict(extra="forbid")
+    cup_length_m: float = Field(0.6e-3, gt=0, description="x distance between the two cup walls")
+    cup_width_m: float = Field(0.35e-3, gt=0, description="y period of the cup")
+    fill_height_m: float = Field(0.5e-3, gt=0, description="poured height the powder mass is sized for")
+    drop_height_m: float = Field(0.025, ge=0, description="free fall from the funnel outlet (ISO 60: 20-30 mm)")
+    rain_stretch: float = Field(4.0, ge=1.0, le=20.0, description="vertical stretch of the deposited column")
+    wall_sphere_radius_m: Optional[float] = Field(None, gt=0, description="cup wall lattice sphere radius "
+                                                                          "(None: D50 / 2)")
+    wall_margin_d90: float = Field(1.5, ge=0, description="measuring box distance from each wall, in D90")
+    bottom_margin_d90: float = Field(1.5, ge=0, description="measuring box start above the bottom, in D90")
+    top_margin_d90: float = Field(1.0, ge=0, description="strike-off depth below the surface, in D90")
+    min_settle_time_s: float = Field(0.5e-3, ge=0, description="settle after the last body has landed")
+    max_time_s: float = Field(15e-3, gt=0, description="simulated time limit of pour + settle")
+    ke_fraction: float = Field(1e-3, gt=0, description="settled when KE per body < this x m g D50")
+    gravity_factor: float = Field(1.0, ge=1.0, le=1000.0, description="gravity multiplier during the settle")
+    profile_bin_d50: float = Field(0.5, gt=0, description="packing-profile bin height, in D50")
+    # the particle model: as the spreading case (SpreadCase fields of the same names)
+    psd_truncation: tuple[float, float] = (0.01, 0.99)
+    shear_modulus_Pa: Optional[float] = Field(None, gt=0)
+    fibre_coarse_grain: float = Field(1.0, ge=1.0, le=10.0)
+    time_step_safety: float = Field(0.2, gt=0, le=1.0)
+    rolling_model: str = "constant"
+
+
+class BulkDensityResult(BaseModel):
+    """One simulated poured bulk-density test: rho_bulk,DEM and how it was measured."""
+
+    model_config = ConfigDict(extra="forbid")
+    material: str
+    seed: int
+    density_kg_m3: float = Field(description="rho_bulk,DEM: mass in the measuring box / its volume")
+    density_g_cm3: float
+    packing_fraction: float = Field(description="solid volume in the measuring box / its volume")
+    tap_density_g_cm3: float = Field(description="the material's measured (tap) density, METHOD 1.3")
+    ratio_to_tap: float = Field(description="rho_bulk,DEM / measured tap density")
+    spheres: int = Field(description="powder spheres (clump spheres included)")
+    bodies: int
+    wall_spheres: int
+    mass_in_box_kg: float
+    box_m: tuple[float, float, float, float, float, float] = Field(
+        description="measuring box x0, x1, y0, y1, z0, z1 (z1 = strike-off height)")
+    surface_p5_m: float = Field(description="5th percentile of the top surface over the box")
+    overburden_Pa: float = Field(description="weight per area of the powder above the box middle")
+    iso60_overburden_Pa: float = Field(description="the same at mid-depth of a 100 mL ISO 60 cup")
+    profile_z_m: list[float]
+    profile_packing: list[float]
+    impact_speed_m_s: float
+    time_step_s: float
+    steps: int
+    simulated_time_s: float
+    kinetic_energy_per_body_J: float
+    settled: bool
+    particles_lost: int
+    wall_s: float
+    settings: BulkDensitySettings
+
+
+def measure_box(position_m, radius_m, density_kg_m3, species, solid_density_kg_m3, box_m,
+                period_y_m: float = 0.0) -> tuple[float, float]:
+    """(mass kg, packing fraction) inside box (x0, x1, y0, y1, z0, z1).
+
+    Exact partial volumes of the spheres cut by a face (layer.geometry.region_masses);
+    `density_kg_m3` is each sphere's effective density (clumps: overlaps removed, see
+    ParticleState), `solid_density_kg_m3[s]` the solid density of species s.
+    """
+    x0, x1, y0, y1, z0, z1 = map(float, box_m)
+    if not (x1 > x0 and y1 > y0 and z1 > z0):
+        raise InputError("measuring box", box_m, "needs x1 > x0, y1 > y0, z1 > z0")
+    spec = np.asarray(species, np.int64)
+    rho_s = np.asarray(solid_density_kg_m3, float)
+    m = region_masses(position_m, radius_m, density_kg_m3, spec, np.ones(len(radius_m), bool),
+                      np.array([x0, x1]), np.array([y0, y1]), z0, z1, period_y_m, n_species=len(rho_s))
+    per_species = m[0, 0, :]
+    vol = (x1 - x0) * (y1 - y0) * (z1 - z0)
+    return float(per_species.sum()), float((per_species / rho_s).sum() / vol)
+
+
+def packing_profile(position_m, radius_m, density_kg_m3, species, solid_density_kg_m3, x_range_m,
+                    y_range_m, z_edges_m, period_y_m: float = 0.0) -> np.ndarray:
+    """Packing fraction in each z bin of an x-y box (exact partial volumes)."""
+    return np.array([measure_box(position_m, radius_m, density_kg_m3, species, solid_density_kg_m3,
+                                 (*x_range_m, *y_range_m, a, b), period_y_m)[1]
+                     for a, b in zip(z_edges_m[:-1], z_edges_m[1:])])
+
+
+def _wall_lattice(x_face: float, side: int, r: float, width: float, height: float) -> np.ndarray:
+    """Centres of a square lattice (spacing r) of spheres whose surface is the plane x = x_face."""
+    ny = max(1, int(math.ceil(width / r)))
+    nz = max(1, int(math.ceil(height / r))) + 1
+    yy, zz = np.meshgrid((np.arange(ny) + 0.5) * width / ny, np.arange(nz) * r, indexing="ij")
+    x = np.full(yy.size, x_face - side * r)
+    return np.column_stack([x, yy.ravel(), zz.ravel()])
+
+
+def _par_with_cup_wall(par: np.ndarray) -> tuple[np.ndarray, int]:
+    """The pair table with one more species, the cup wall, that interacts like the wall.
+
+    pair_table's layout: species 0..S-1, index S the wall.  The new table has the wall
+    sphere species at S and the wall at S + 1; (cup wall, cup wall) and (cup wall,
+    wall) pairs never meet (fixed bodies)."""
+    S = par.shape[0] - 1
+    out = np.zeros((S + 2, S + 2, par.shape[2]))
+    out[:S, :S] = par[:S, :S]
+    for k in (S, S + 1):
+        out[k, :S] = par[S, :S]
+        out[:S, k] = par[:S, S]
+    out[S, S + 1] = out[S + 1, S] = par[S, 0]
+    return out, S
+
+
+def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: BulkDensitySettings | dict | None = None,
+                           progress: bool = False) -> BulkDensityResult:
+    """Pour the material's DEM powder into a cup, settle, strike off, measure (module doc)."""
+    t_wall = time.perf_counter()
+    st = settings if isinstance(settings, BulkDensitySettings) else BulkDensitySettings(**(settings or {}))
+    mat = load_material(material)
+    dem = load_dem(material, st.shear_modulus_Pa)
+    par = pair_table(dem, _coarse_grain_scale(dem, st.fibre_coarse_grain))
+    par, wall_species = _par_with_cup_wall(par)
+    L, W, H = st.cup_length_m, st.cup_width_m, st.fill_height_m
+    mass = PACKING_GUESS * mat.solid.density_kg_m3 * L * W * H
+    case = SpreadCase.build(material=str(material), powder_mass_kg=mass, seed=int(seed),
+                            psd_truncation=tuple(st.psd_truncation), fibre_coarse_grain=st.fibre_coarse_grain,
+                            shear_modulus_Pa=st.shear_modulus_Pa)
+    rng = np.random.default_rng(seed)
+    bodies = make_powder(case, dem, rng)
+    psds = _species_psds(case, dem)
+    k0 = next((k for k, s in enumerate(dem.species) if s.shape == "sphere"), 0)
+    d50, d90 = psds[k0].volume_quantile(0.5), psds[k0].volume_quantile(0.9)
+    rw = st.wall_sphere_radius_m or 0.5 * d50
+    # --- cup walls and the deposited column, stretched into a rain ---
+    wall_h = 2.5 * H           # the rain falls straight down: the walls need only hold the bed
+    wpos = np.concatenate([_wall_lattice(0.0, +1, rw, W, wall_h), _wall_lattice(L, -1, rw, W, wall_h)])
+    wrad = np.full(len(wpos), rw)
+    ppos = deposit([(b[0], b[1]) for b in bodies], (0.0, L), W, rng, existing_pos=wpos,
+                   existing_rad=wrad, candidates=4)
+    if not np.isfinite(ppos[:, 0]).all():
+        raise InputError("cup", (L, W), "some bodies found no place in the cup; make it larger")
+    rad = np.concatenate([b[1] for b in bodies])
+    zmin = float((ppos[:, 2] - rad).min())
+    ppos[:, 2] = zmin + rad.min() + st.rain_stretch * (ppos[:, 2] - zmin)   # overlap-free: gaps only grow
+    rho = np.concatenate([np.full(len(b[1]), b[3]) for b in bodies])
+    spec = np.concatenate([np.full(len(b[1]), b[2]) for b in bodies])
+    cid, c = [], 0
+    for b in bodies:
+        if len(b[1]) > 1:
+            cid.append(np.full(len(b[1]), c))
+            c += 1
+        else:
+            cid.append(-np.ones(1, np.int64))
+    cid = np.concatenate(cid)
+    n_p = len(rad)
+    v0 = math.sqrt(2.0 * 9.81 * st.drop_height_m)
+    rmin = float(rad.min())
+    rho_min = min(dem.species[b[2]].density_kg_m3 for b in bodies)
+    dt = st.time_step_safety * rayleigh_time_step(rmin, rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
+    vel = np.zeros((n_p + len(wpos), 3))
+    vel[:n_p, 2] = -v0
+    top = float(ppos[:, 2].max())
+    eng = Dem(np.concatenate([ppos, wpos]), np.concatenate([rad, wrad]),
+              np.concatenate([rho, np.full(len(wpos), mat.solid.density_kg_m3)]),
+              np.concatenate([spec, np.full(len(wpos), wall_species)]), par, width_m=W, time_step_s=dt,
+              clump_id=np.concatenate([cid, -np.ones(len(wpos), np.int64)]),
+              fixed=np.r_[np.zeros(n_p, bool), np.ones(len(wpos), bool)], velocity_m_s=vel,
+              walls=Walls(substrate=True), skin_m=0.2 * rmin,
+              rolling_model=0 if st.rolling_model == "constant" else 1,
+              domain=(-L, 2 * L, -1e-3, top + 10 * H), max_speed_m_s=20.0 * v0 + 5.0)
+    # --- pour, then settle ---
+    g = 9.81
+    fall = max(0.0, top - H)          # the last body's fall onto the bed: fall = v0 t + g t^2 / 2
+    t_land = (math.sqrt(v0 * v0 + 2.0 * g * fall) - v0) / g
+    m50 = dem.species[k0].density_kg_m3 * math.pi / 6 * d50**3
+    ke_lim = st.ke_fraction * m50 * g * d50
+    mov = eng.bfixed == 0
+    chunk = max(1, int(round(0.1e-3 / dt)))
+    n_min = int(round((t_land + st.min_settle_time_s) / dt))
+    n_max = int(round(st.max_time_s / dt))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_max, unit="step", desc=f"bulk density {mat.key} s{seed}", mininterval=1.0)
+    ke = math.inf
+    try:
+        while eng.steps < n_max:
+            if eng.steps * dt >= t_land and st.gravity_factor != 1.0:
+                eng.gravity = GRAVITY * st.gravity_factor
+            eng.run(min(chunk, n_max - eng.steps))
+            ke = eng.kinetic_energy() / max(1, int(np.count_nonzero(mov & (eng.bactive != 0))))
+            if bar is not None:
+                bar.n = eng.steps
+                bar.set_postfix_str(f"KE/body={ke:.2e} J (limit {ke_lim:.1e})", refresh=False)
+                bar.refresh()
+            if eng.steps >= n_min and ke < ke_lim:
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    if st.gravity_factor != 1.0:      # back to 1 g for the measurement (elastic recovery only)
+        eng.gravity = GRAVITY
+    # --- strike off and measure ---
+    pos = eng.sphere_positions()
+    active = np.empty(eng.n_spheres, bool)
+    active[eng.order] = eng.bactive[eng.sbody] != 0
+    pw = np.r_[np.ones(n_p, bool), np.zeros(len(wpos), bool)] & active
+    P, R, RHO, SP = pos[pw], np.concatenate([rad, wrad])[pw], np.concatenate([rho, np.zeros(len(wpos))])[pw], \
+        np.concatenate([spec, np.zeros(len(wpos), np.int64)])[pw]
+    rho_solid = np.array([s.density_kg_m3 for s in dem.species])
+    x0, x1 = st.wall_margin_d90 * d90, L - st.wall_margin_d90 * d90
+    if x1 - x0 < d90:
+        raise InputError("wall_margin_d90", st.wall_margin_d90, f"leaves no measuring box in a cup of {L:g} m")
+    _, _, hm = height_map(P, R, (x0, x1), (0.0, W), 0.25 * d50, 0.0, W)
+    surf = float(np.percentile(hm, 5))
+    z0 = st.bottom_margin_d90 * d90
+    z1 = surf - st.top_margin_d90 * d90
+    if z1 - z0 < d90:
+        raise InputError("fill_height_m", H, f"the settled powder (surface {surf:.3g} m) leaves less than one D90 "
+                                             f"between the bottom and top margins; pour more")
+    box = (x0, x1, 0.0, W, z0, z1)
+    m_box, phi = measure_box(P, R, RHO, SP, rho_solid, box, W)
+    vol = (x1 - x0) * W * (z1 - z0)
+    edges = np.arange(0.0, surf + 1e-12, st.profile_bin_d50 * d50)
+    prof = packing_profile(P, R, RHO, SP, rho_solid, (x0, x1), (0.0, W), edges, W)
+    rho_b = m_box / vol
+    over = rho_b * g * (surf - 0.5 * (z0 + z1))
+    tap = mat.powder.tap_density_kg_m3
+    return BulkDensityResult(
+        material=mat.key, seed=int(seed), density_kg_m3=rho_b, density_g_cm3=rho_b / 1000.0, packing_fraction=phi,
+        tap_density_g_cm3=tap / 1000.0, ratio_to_tap=rho_b / tap, spheres=n_p, bodies=len(bodies),
+        wall_spheres=len(wpos), mass_in_box_kg=m_box, box_m=box, surface_p5_m=surf, overburden_Pa=over,
+        iso60_overburden_Pa=rho_b * g * 0.5 * ISO60_CUP_DEPTH_M,
+        profile_z_m=list(0.5 * (edges[1:] + edges[:-1])), profile_packing=[float(v) for v in prof],
+        impact_speed_m_s=v0, time_step_s=dt, steps=int(eng.steps), simulated_time_s=float(eng.time_s),
+        kinetic_energy_per_body_J=float(ke), settled=bool(ke < ke_lim), particles_lost=int(eng.lost),
+        wall_s=time.perf_counter() - t_wall, settings=st)
