@@ -26,13 +26,23 @@ def test_design_points_follow_method():
 
 def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loose_criteria):
     kw = dict(design="thickness", seeds=2, speeds_m_s=[0.4], thicknesses_mm=[0.15, 0.2], case=tiny_case,
-              criteria=loose_criteria, out_dir=tmp_path, scheduler=None, progress=False)
+              criteria=loose_criteria, out_dir=tmp_path, scheduler=None, progress=False,
+              bulk_density_kg_m3=450.0)
     res = run_spreading_study(coarse_material, **kw)
     assert len(res.rows) == 4 and not res.failed
     rows = list(csv.DictReader(open(tmp_path / "spreading.csv")))
     assert list(rows[0]) == ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
                              "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
-                             "bare_patch_fraction", "particles", "wall_s", "time_step_s"]
+                             "bare_patch_fraction", "particles", "wall_s", "time_step_s", "relative_density"]
+    # every layer row: its density relative to rho_bulk,DEM (given here: 0.45 g/cm3)
+    for r in rows:
+        assert float(r["relative_density"]) == pytest.approx(float(r["density_mean_g_cm3"]) / 0.45, rel=1e-4)
+    assert res.window.criteria.bulk_density_g_cm3 == pytest.approx(0.45)
+    # the trends and the bootstrap of the optimal thickness come with the study
+    names = {t["name"] for t in res.trends["trends"]}
+    assert {"density_vs_thickness", "density_vs_speed", "sd_vs_speed"} <= names
+    assert sum(res.trends["optimal"][0]["shares"].values()) == pytest.approx(1.0)
+    assert (tmp_path / "spreading_trends.png").is_file() and (tmp_path / "trends.json").is_file()
     assert {r["seed"] for r in rows} == {"0", "1"}
     # different seeds give different layers, the same seed the same one
     by = {(r["layer_thickness_mm"], r["seed"]): float(r["density_mean_g_cm3"]) for r in rows}
@@ -56,7 +66,7 @@ def test_no_acceptable_point_is_reported(tmp_path, coarse_material, tiny_case):
     res = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
                               thicknesses_mm=[0.15], case=tiny_case, out_dir=tmp_path, scheduler=None,
                               criteria={"max_bare_fraction": 0.0, "sq_max_fraction_of_d50": 0.01},
-                              progress=False)
+                              progress=False, bulk_density_kg_m3=None)
     assert res.window.optimal_thickness_mm is None
     assert "fails" in res.window.reason
 
@@ -68,7 +78,7 @@ def test_killed_study_resumes(tmp_path, coarse_material, tiny_case):
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "pbfwindow.cli", "spreading-study", "--material", coarse_material,
             "--design", "thickness", "--speeds-m-s", "0.4", "--thicknesses-mm", "0.15", "0.2", "0.25", "--seeds", "1",
-            "--case", str(case), "--scheduler", "none", "--out", str(out), "--quiet"]
+            "--case", str(case), "--scheduler", "none", "--out", str(out), "--quiet", "--bulk-density", "off"]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
@@ -94,11 +104,11 @@ def test_killed_study_resumes(tmp_path, coarse_material, tiny_case):
 def test_two_dask_workers(tmp_path, coarse_material, tiny_case, loose_criteria):
     res = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
                               thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria, out_dir=tmp_path,
-                              scheduler="local", workers=2, progress=False)
+                              scheduler="local", workers=2, progress=False, bulk_density_kg_m3=None)
     assert len(res.rows) == 2 and not res.failed
     local = run_spreading_study(coarse_material, design="thickness", seeds=1, speeds_m_s=[0.4],
                                 thicknesses_mm=[0.15, 0.2], case=tiny_case, criteria=loose_criteria,
-                                out_dir=tmp_path / "inproc", scheduler=None, progress=False)
+                                out_dir=tmp_path / "inproc", scheduler=None, progress=False, bulk_density_kg_m3=None)
     # the same inputs give the same layers whether run on Dask workers or in process
     assert [r["density_mean_g_cm3"] for r in res.rows] == pytest.approx(
         [r["density_mean_g_cm3"] for r in local.rows], rel=1e-9)

@@ -13,7 +13,7 @@ def _case(coarse_material, tiny_case, criteria, **sinter):
     return StudyCase.build({
         "material": coarse_material,
         "spreading": {"design": "thickness", "seeds": 1, "speeds_m_s": [0.4], "thicknesses_mm": [0.15, 0.2],
-                      "case": tiny_case, "criteria": criteria},
+                      "case": tiny_case, "criteria": criteria, "bulk_density_kg_m3": 450.0},
         "sintering": {"mesh": "0.05,0.05,0.05", "porosity": "both", **sinter},
     })
 

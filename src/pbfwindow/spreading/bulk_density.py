@@ -46,9 +46,11 @@ from typing import Optional
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+from tqdm import tqdm
 
 from ..errors import InputError
 from ..materials import load_material
+from ..stats import mean_halfwidth95
 from .dem import SpreadCase, load_dem, pair_table, rayleigh_time_step
 from .dem.engine import GRAVITY, Dem, Walls
 from .dem.factory import deposit
@@ -65,9 +67,10 @@ class BulkDensitySettings(BaseModel):
     """Every input of one simulated poured bulk-density test (SI units)."""
 
     model_config = ConfigDict(extra="forbid")
-    cup_length_m: float = Field(0.6e-3, gt=0, description="x distance between the two cup walls")
-    cup_width_m: float = Field(0.35e-3, gt=0, description="y period of the cup")
-    fill_height_m: float = Field(0.5e-3, gt=0, description="poured height the powder mass is sized for")
+    # cup size in D50 of the (first) sphere species: 0.61 x 0.35 x 0.51 mm for PEEK, ~2000 spheres
+    cup_length_d50: float = Field(13.0, gt=0, description="x distance between the two cup walls, in D50")
+    cup_width_d50: float = Field(7.5, gt=0, description="y period of the cup, in D50")
+    fill_height_d50: float = Field(11.0, gt=0, description="poured height the powder mass is sized for, in D50")
     drop_height_m: float = Field(0.025, ge=0, description="free fall from the funnel outlet (ISO 60: 20-30 mm)")
     rain_stretch: float = Field(4.0, ge=1.0, le=20.0, description="vertical stretch of the deposited column")
     wall_sphere_radius_m: Optional[float] = Field(None, gt=0, description="cup wall lattice sphere radius "
@@ -183,16 +186,16 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
     dem = load_dem(material, st.shear_modulus_Pa)
     par = pair_table(dem, _coarse_grain_scale(dem, st.fibre_coarse_grain))
     par, wall_species = _par_with_cup_wall(par)
-    L, W, H = st.cup_length_m, st.cup_width_m, st.fill_height_m
-    mass = PACKING_GUESS * mat.solid.density_kg_m3 * L * W * H
-    case = SpreadCase.build(material=str(material), powder_mass_kg=mass, seed=int(seed),
+    case = SpreadCase.build(material=str(material), powder_mass_kg=1e-9, seed=int(seed),
                             psd_truncation=tuple(st.psd_truncation), fibre_coarse_grain=st.fibre_coarse_grain,
                             shear_modulus_Pa=st.shear_modulus_Pa)
-    rng = np.random.default_rng(seed)
-    bodies = make_powder(case, dem, rng)
     psds = _species_psds(case, dem)
     k0 = next((k for k, s in enumerate(dem.species) if s.shape == "sphere"), 0)
     d50, d90 = psds[k0].volume_quantile(0.5), psds[k0].volume_quantile(0.9)
+    L, W, H = st.cup_length_d50 * d50, st.cup_width_d50 * d50, st.fill_height_d50 * d50
+    case = case.model_copy(update={"powder_mass_kg": PACKING_GUESS * mat.solid.density_kg_m3 * L * W * H})
+    rng = np.random.default_rng(seed)
+    bodies = make_powder(case, dem, rng)
     rw = st.wall_sphere_radius_m or 0.5 * d50
     # --- cup walls and the deposited column, stretched into a rain ---
     wall_h = 2.5 * H           # the rain falls straight down: the walls need only hold the bed
@@ -201,7 +204,7 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
     ppos = deposit([(b[0], b[1]) for b in bodies], (0.0, L), W, rng, existing_pos=wpos,
                    existing_rad=wrad, candidates=4)
     if not np.isfinite(ppos[:, 0]).all():
-        raise InputError("cup", (L, W), "some bodies found no place in the cup; make it larger")
+        raise InputError("cup_length_d50", st.cup_length_d50, "some bodies found no place in the cup; make it larger")
     rad = np.concatenate([b[1] for b in bodies])
     zmin = float((ppos[:, 2] - rad).min())
     ppos[:, 2] = zmin + rad.min() + st.rain_stretch * (ppos[:, 2] - zmin)   # overlap-free: gaps only grow
@@ -243,7 +246,6 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
     n_max = int(round(st.max_time_s / dt))
     bar = None
     if progress:
-        from tqdm import tqdm
         bar = tqdm(total=n_max, unit="step", desc=f"bulk density {mat.key} s{seed}", mininterval=1.0)
     ke = math.inf
     try:
@@ -279,7 +281,7 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
     z0 = st.bottom_margin_d90 * d90
     z1 = surf - st.top_margin_d90 * d90
     if z1 - z0 < d90:
-        raise InputError("fill_height_m", H, f"the settled powder (surface {surf:.3g} m) leaves less than one D90 "
+        raise InputError("fill_height_d50", st.fill_height_d50, f"the settled powder (surface {surf:.3g} m) leaves less than one D90 "
                                              f"between the bottom and top margins; pour more")
     box = (x0, x1, 0.0, W, z0, z1)
     m_box, phi = measure_box(P, R, RHO, SP, rho_solid, box, W)
@@ -298,3 +300,52 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
         impact_speed_m_s=v0, time_step_s=dt, steps=int(eng.steps), simulated_time_s=float(eng.time_s),
         kinetic_energy_per_body_J=float(ke), settled=bool(ke < ke_lim), particles_lost=int(eng.lost),
         wall_s=time.perf_counter() - t_wall, settings=st)
+
+
+class BulkDensitySummary(BaseModel):
+    """rho_bulk,DEM over several seeds: the runs, their mean and 95 % half-width (bulk_density.json)."""
+
+    model_config = ConfigDict(extra="forbid")
+    material: str
+    density_kg_m3: float
+    density_g_cm3: float
+    density_ci95_kg_m3: Optional[float]          # None with one seed
+    packing_fraction: float
+    tap_density_g_cm3: float
+    ratio_to_tap: float
+    seeds: list[int]
+    runs: list[BulkDensityResult]
+
+
+def bulk_density_over_seeds(material: str = "peek", *, seeds=(0,), settings=None,
+                            progress: bool = False) -> BulkDensitySummary:
+    """simulated_bulk_density for each seed, and the mean with its 95 % interval."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise InputError("seeds", seeds, "needs at least one seed")
+    runs = [simulated_bulk_density(material, seed=s, settings=settings, progress=progress) for s in seeds]
+    rho = np.array([r.density_kg_m3 for r in runs])
+    hw = mean_halfwidth95(rho) if len(rho) > 1 else None
+    tap = runs[0].tap_density_g_cm3
+    return BulkDensitySummary(material=runs[0].material, density_kg_m3=float(rho.mean()),
+                              density_g_cm3=float(rho.mean()) / 1000.0, density_ci95_kg_m3=hw,
+                              packing_fraction=float(np.mean([r.packing_fraction for r in runs])),
+                              tap_density_g_cm3=tap, ratio_to_tap=float(rho.mean()) / 1000.0 / tap,
+                              seeds=seeds, runs=runs)
+
+
+def plot_packing_profile(summary: BulkDensitySummary, path) -> str:
+    """Packing fraction against height in the measuring columns, each seed, with the box marked."""
+    from ..plotting import Figure, save_png
+    fig = Figure(figsize=(5.0, 4.2))
+    ax = fig.subplots()
+    for r in summary.runs:
+        z = np.asarray(r.profile_z_m) * 1e3
+        ax.plot(r.profile_packing, z, "-o", ms=3, label=f"seed {r.seed}: box {r.packing_fraction:.3f}")
+        ax.axhspan(r.box_m[4] * 1e3, r.box_m[5] * 1e3, color="tab:green", alpha=0.08)
+    ax.set_xlabel("packing fraction")
+    ax.set_ylabel("height above the cup bottom (mm)")
+    ax.set_title(f"{summary.material}: poured cup, rho_bulk,DEM = {summary.density_g_cm3:.3f} g/cm³\n"
+                 f"(measured tap density {summary.tap_density_g_cm3:.3f} g/cm³; shaded: measuring box)", fontsize=9)
+    ax.legend(fontsize=7)
+    return str(save_png(fig, path, dpi=120))

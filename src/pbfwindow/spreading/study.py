@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, Optional
 
 import numba
 from pydantic import BaseModel
 
 from ..errors import InputError, require_range
-from ..io import inside, read_json, write_csv
+from ..io import inside, read_json, write_csv, write_json
 from ..io import out_dir as make_out_dir
 from ..materials import load_material
 from ..particles import ParticleState
@@ -28,6 +28,8 @@ from .dem.engine import BlowUpError
 from .lammps.detect import find_lammps
 from .lammps.run import LammpsRunError
 from .lammps.spread import spread_lammps
+from ..stats import seeds_to_add
+from .bulk_density import BulkDensityResult, BulkDensitySettings, simulated_bulk_density
 from .layer import analyze_layer
 from .window import SpreadingWindow, make_criteria
 
@@ -198,7 +200,9 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
 class SpreadingStudyRun(BaseModel):
     """The spreading study's result: the spreading.csv rows of the finished runs, the
     spreading window, the failed runs ({case, error}), the files written, the wall
-    time and how many runs came from the store."""
+    time and how many runs came from the store; rho_bulk,DEM (bulk_density, None when
+    off), the METHOD 2.3 trends with their intervals and the optimal-thickness bootstrap
+    (trends: pbfwindow.spreading.trends.TrendReport as plain data)."""
 
     rows: list[dict[str, Any]]
     window: SpreadingWindow
@@ -206,6 +210,9 @@ class SpreadingStudyRun(BaseModel):
     files: dict[str, str] = {}
     wall_s: float
     reused: int = 0
+    bulk_density: Optional[BulkDensityResult] = None
+    trends: dict[str, Any] = {}
+    seeds_per_point: dict[str, int] = {}
 
 
 def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: int = 3,
@@ -213,11 +220,19 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
                         criteria: dict | None = None, choose_speed_m_s: float | None = None,
                         out_dir="spreading-out", scheduler: str | None = "local",
                         workers: int | None = None, progress: bool = True, engine: str = "builtin",
-                        lammps: dict | None = None) -> SpreadingStudyRun:
+                        lammps: dict | None = None,
+                        bulk_density_kg_m3: float | Literal["simulate"] | None = "simulate",
+                        bulk_density_settings: dict | None = None,
+                        target_halfwidth_g_cm3: float | None = None, max_seeds: int = 12,
+                        bootstrap_resamples: int = 400) -> SpreadingStudyRun:
     """Run the study and write spreading.csv, the plots and spreading_window.json.
 
     engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
     timeout_s); the built-in factory still makes and settles each pile.
+    bulk_density_kg_m3: "simulate" (rho_bulk,DEM of the study's particles, cached in the
+    study folder), a value, or None (off); every row then carries relative_density.
+    target_halfwidth_g_cm3: seeds are added to each point (from `seeds` up to max_seeds)
+    until the 95 % half-width of its mean density is <= this (None: `seeds` per point).
     """
     mat = load_material(material)
     if engine not in ("builtin", "lammps"):
@@ -227,23 +242,125 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
     if int(seeds) < 1:
         raise InputError("--seeds", seeds, "must be >= 1")
     root = make_out_dir(out_dir)
-    tasks = study_tasks(material, design_points(design, speeds_m_s, thicknesses_mm), seeds, case, root,
-                        engine=engine, lammps=lammps)
     t0 = time.perf_counter()
-    out = run_points(spread_and_analyze, tasks, inside(root, "points"), scheduler=scheduler,
-                     workers=workers, progress=progress, desc=f"spreading {mat.key}")
-    rows = [current_row(r) for r in out.results if r is not None]
-    failed = [{"case": t["case"], "error": e} for t, e in out.failed]
+    points = design_points(design, speeds_m_s, thicknesses_mm)
+    tasks = study_tasks(material, points, seeds, case, root, engine=engine, lammps=lammps)
+    bulk = study_bulk_density(material, root, bulk_density_kg_m3, case, bulk_density_settings, progress)
+    rows, failed, reused, counts = run_until_precise(
+        lambda n: study_tasks(material, points, n, case, root, engine=engine, lammps=lammps), tasks, root,
+        seeds=int(seeds), target_halfwidth_g_cm3=target_halfwidth_g_cm3, max_seeds=max_seeds,
+        scheduler=scheduler, workers=workers, progress=progress, desc=f"spreading {mat.key}")
+    rho_bulk = None if bulk_density_kg_m3 is None else (
+        bulk.density_kg_m3 if bulk is not None else float(bulk_density_kg_m3))
+    rows = with_relative_density(rows, rho_bulk)
+    if rho_bulk is not None:
+        criteria = {**(criteria.model_dump() if isinstance(criteria, BaseModel) else dict(criteria or {}))}
+        criteria.setdefault("bulk_density_g_cm3", rho_bulk / 1000.0)
     files = {}
+    trends: dict = {}
     if rows:
-        files["spreading_csv"] = str(write_csv(inside(root, "spreading.csv"), ROW_COLUMNS,
-                                               [[r[c] for c in ROW_COLUMNS] for r in rows]))
+        cols = ROW_COLUMNS + (["relative_density"] if rho_bulk is not None else [])
+        files["spreading_csv"] = str(write_csv(inside(root, "spreading.csv"), cols,
+                                               [[r[c] for c in cols] for r in rows]))
         from .plots import write_window_report   # matplotlib: imported when the plots are drawn
         files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
                                          material_models={mat.key: mat}))
         window = SpreadingWindow.model_validate(read_json(files["json"]))
+        from .trend_plots import write_trend_report
+        key = rows[0]["material"]          # as the rows name it (a key or a TOML path)
+        rep, tfiles = write_trend_report(rows, {key: window}, root, resamples=bootstrap_resamples,
+                                         material_models={key: mat})
+        trends = rep.model_dump()
+        files.update(tfiles)
     else:
         window = SpreadingWindow(material=mat.key, criteria=make_criteria(criteria),
                                  reason="every spreading run failed")
+    if bulk is not None:
+        files["bulk_density_json"] = str(bulk_density_path(root, mat.key))
     return SpreadingStudyRun(rows=rows, window=window, failed=failed, files=files,
-                             wall_s=time.perf_counter() - t0, reused=out.reused)
+                             wall_s=time.perf_counter() - t0, reused=reused, bulk_density=bulk, trends=trends,
+                             seeds_per_point=counts)
+
+
+def _point_key(c: dict) -> str:
+    return f"u{c['speed_m_s']:g}_t{c['layer_thickness_m'] * 1e3:g}"
+
+
+def run_until_precise(make_tasks, tasks: list[dict], root, *, seeds: int, target_halfwidth_g_cm3: float | None,
+                      max_seeds: int, scheduler, workers, progress, desc) -> tuple[list, list, int, dict]:
+    """Run the tasks; with a target, add seeds to the points whose mean density's 95 %
+    half-width is above it (stats.seeds_to_add, batch by batch) until none is, or the cap.
+
+    make_tasks(n): the tasks of every point with seeds 0..n-1; a point runs the first
+    counts[point] of them.  Finished runs come from the point store, so a round only runs
+    the new seeds.  Returns (rows, failed, reused, seeds per point)."""
+    counts = {_point_key(t["case"]): seeds for t in tasks}
+    reused = 0
+    while True:
+        todo = [t for t in tasks if t["case"]["seed"] < counts[_point_key(t["case"])]]
+        out = run_points(spread_and_analyze, todo, inside(root, "points"), scheduler=scheduler,
+                         workers=workers, progress=progress, desc=desc)
+        reused = out.reused if reused == 0 else reused
+        rows = [current_row(r) for r in out.results if r is not None]
+        failed = [{"case": t["case"], "error": e} for t, e in out.failed]
+        if target_halfwidth_g_cm3 is None:
+            return rows, failed, reused, counts
+        more = {}
+        for k, n in counts.items():
+            vals = [r["density_mean_g_cm3"] for r in rows
+                    if _point_key({"speed_m_s": r["speed_m_s"], "layer_thickness_m": r["layer_thickness_mm"] * 1e-3})
+                    == k]
+            if len(vals) < n:          # a failed run: no more seeds for this point
+                continue
+            add = seeds_to_add(vals, target_halfwidth_g_cm3, min_seeds=max(2, min(seeds, max_seeds)),
+                               max_seeds=max_seeds)
+            if add:
+                more[k] = n + add
+        if not more:
+            return rows, failed, reused, counts
+        counts.update(more)
+        tasks = make_tasks(max(counts.values()))
+
+
+def with_relative_density(rows: list[dict], bulk_density_kg_m3: float | None) -> list[dict]:
+    """Rows with relative_density = layer density / rho_bulk,DEM (unchanged when None)."""
+    if bulk_density_kg_m3 is None:
+        return rows
+    g_cm3 = bulk_density_kg_m3 / 1000.0
+    return [dict(r, relative_density=r["density_mean_g_cm3"] / g_cm3) for r in rows]
+
+
+def bulk_density_path(root, key: str) -> Path:
+    return inside(root, f"bulk_density_{key}.json")
+
+
+def study_bulk_density(material: str, root, bulk_density_kg_m3, case: dict | None, settings: dict | None,
+                       progress: bool) -> BulkDensityResult | None:
+    """rho_bulk,DEM of the study's particles, simulated once per material and cached in the
+    study folder (bulk_density_<key>.json; redone when its settings change).  None unless
+    bulk_density_kg_m3 == "simulate".  The particle model follows the study's case: PSD
+    truncation, shear modulus and the blends' fibre coarse-graining."""
+    if bulk_density_kg_m3 != "simulate":
+        if bulk_density_kg_m3 is not None and not float(bulk_density_kg_m3) > 0:
+            raise InputError("bulk_density_kg_m3", bulk_density_kg_m3, "must be 'simulate', a density > 0 or None")
+        return None
+    mat = load_material(material)
+    c = dict(case or {})
+    st = dict(settings or {})
+    for k in ("psd_truncation", "shear_modulus_Pa", "time_step_safety", "rolling_model"):
+        if k in c:
+            st.setdefault(k, c[k])
+    if any(sp.get("shape") == "fibre" for sp in (mat.dem or {}).get("species", [])):
+        st.setdefault("fibre_coarse_grain", c.get("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN))
+    st = BulkDensitySettings(**st)
+    path = bulk_density_path(root, mat.key)
+    if path.is_file():
+        try:
+            old = BulkDensityResult.model_validate(read_json(path))
+            if old.settings == st and old.material == mat.key:
+                return old
+        except Exception:                   # a stale or foreign file: measure again
+            pass
+    res = simulated_bulk_density(material, seed=0, settings=st, progress=progress)
+    write_json(path, res)
+    return res

@@ -13,7 +13,12 @@ A point (u, t) is acceptable when its seed means pass every criterion of
   thicknesses tested at the same speed (the thickness study levels off there).
   A speed tested at one thickness only (speed study) is compared with the best
   point of the whole table.  `density_reference="tap_density"` compares with the
-  material's tap density instead, "best_overall" with the best point overall;
+  material's tap density instead, "best_overall" with the best point overall, "bulk_dem"
+  with rho_bulk,DEM, the simulated poured bulk density of the same spheres
+  (pbfwindow.spreading.bulk_density): a reference that carries the sphere model's own
+  packing, so the criterion survives the model.  `min_relative_density` adds the floor
+  density_mean >= min_relative_density x rho_bulk,DEM (e.g. 1.0: at least as dense as
+  the poured powder);
 * uniformity: density_sd <= best_sd x (1 + sd_tolerance_fraction) + sd_tolerance_abs,
   best_sd the smallest mean SD among the same reference points;
 * surface: surface_sq_um <= sq_max_fraction_of_thickness x t (default t / 4: then
@@ -59,7 +64,7 @@ class WindowCriteria(BaseModel):
     """Acceptance criteria of a spread layer (defaults from the physics; see module doc)."""
 
     model_config = ConfigDict(extra="forbid")
-    density_reference: Literal["plateau", "best_overall", "tap_density"] = Field(
+    density_reference: Literal["plateau", "best_overall", "tap_density", "bulk_dem"] = Field(
         "plateau", description="what the density is compared with")
     density_tolerance_fraction: float = Field(
         0.05, ge=0.0, lt=1.0, description="allowed shortfall of the mean density below the reference")
@@ -79,6 +84,12 @@ class WindowCriteria(BaseModel):
     d50_um: Optional[float] = Field(None, gt=0.0, description="D50 of the powder (from the material if unset)")
     tap_density_g_cm3: Optional[float] = Field(
         None, gt=0.0, description="tap density (from the material if unset; needed for tap_density)")
+    # criteria relative to the sphere model's own powder (pbfwindow.spreading.bulk_density)
+    min_relative_density: Optional[float] = Field(
+        None, gt=0.0, description="layer density >= this x rho_bulk,DEM, the simulated poured bulk density "
+                                  "of the same spheres (None: off)")
+    bulk_density_g_cm3: Optional[float] = Field(
+        None, gt=0.0, description="rho_bulk,DEM (set by the study; needed for bulk_dem and min_relative_density)")
 
 
 def make_criteria(criteria=None, **overrides) -> WindowCriteria:
@@ -214,7 +225,8 @@ def _sq_max_um(crit: WindowCriteria, thickness_mm: float) -> float | None:
 
 def describe_criteria(crit: WindowCriteria) -> str:
     """One line of the criteria in force, for reports and plots."""
-    parts = [f"density >= {1 - crit.density_tolerance_fraction:g} x {crit.density_reference}",
+    parts = [f"density >= {1 - crit.density_tolerance_fraction:g} x {crit.density_reference}"
+             + (f" and >= {crit.min_relative_density:g} x rho_bulk,DEM" if crit.min_relative_density else ""),
              f"SD <= {1 + crit.sd_tolerance_fraction:g} x best + {crit.sd_tolerance_abs_g_cm3:g} g/cm3"]
     if crit.sq_max_fraction_of_thickness is not None:
         parts.append(f"Sq <= {crit.sq_max_fraction_of_thickness:g} t")
@@ -253,6 +265,11 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
     crit = crit.model_copy(update={"d50_um": crit.d50_um or d50, "tap_density_g_cm3": crit.tap_density_g_cm3 or tap})
     if crit.d50_um is None and crit.sq_max_fraction_of_d50 is not None:
         raise InputError("criteria.d50_um", None, "must be given (or a known material) for the Sq criterion")
+    if (crit.density_reference == "bulk_dem" or crit.min_relative_density is not None) \
+            and crit.bulk_density_g_cm3 is None:
+        raise InputError("criteria.bulk_density_g_cm3", None,
+                         "must be given (the study simulates it) for density_reference = 'bulk_dem' or "
+                         "min_relative_density")
     if crit.density_reference == "tap_density" and crit.tap_density_g_cm3 is None:
         raise InputError("criteria.tap_density_g_cm3", None,
                          "must be given (or a known material) for density_reference = 'tap_density'")
@@ -270,7 +287,11 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
             ref_sd = min(q["density_sd_g_cm3_mean"] for q in group)
         if crit.density_reference == "tap_density":
             ref_rho = crit.tap_density_g_cm3
+        elif crit.density_reference == "bulk_dem":
+            ref_rho = crit.bulk_density_g_cm3
         rho_min = (1.0 - crit.density_tolerance_fraction) * ref_rho
+        if crit.min_relative_density is not None:
+            rho_min = max(rho_min, crit.min_relative_density * crit.bulk_density_g_cm3)
         sd_max = ref_sd * (1.0 + crit.sd_tolerance_fraction) + crit.sd_tolerance_abs_g_cm3
         sq_max = _sq_max_um(crit, p["layer_thickness_mm"])
         bare_ok = True

@@ -42,6 +42,14 @@ class SpreadingSection(BaseModel):
     engine: Literal["builtin", "lammps"] = "builtin"
     lammps: dict = Field(default_factory=dict)     # ranks, launcher, executable, timeout_s
     criteria: dict = Field(default_factory=dict)   # spreading_window.WindowCriteria fields
+    # rho_bulk,DEM: "simulate" (poured-cup test of the same spheres, cached), a value, or None (off)
+    bulk_density_kg_m3: float | Literal["simulate"] | None = "simulate"
+    bulk_density_settings: dict = Field(default_factory=dict)   # spreading.bulk_density.BulkDensitySettings
+    # seeds by precision: add seeds to a point until the 95 % half-width of its mean density
+    # is <= target (None: `seeds` per point), at most max_seeds
+    target_halfwidth_g_cm3: Optional[float] = Field(None, gt=0)
+    max_seeds: int = Field(12, ge=2, le=100)
+    bootstrap_resamples: int = Field(400, ge=10, le=100000)
 
 
 class SinteringSection(BaseModel):
@@ -99,7 +107,10 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
                                  thicknesses_mm=sp.thicknesses_mm, case=sp.case, criteria=sp.criteria,
                                  choose_speed_m_s=sp.choose_speed_m_s, out_dir=inside(root, "spreading"),
                                  scheduler=scheduler, workers=workers, progress=progress,
-                                 engine=sp.engine, lammps=sp.lammps)
+                                 engine=sp.engine, lammps=sp.lammps, bulk_density_kg_m3=sp.bulk_density_kg_m3,
+                                 bulk_density_settings=sp.bulk_density_settings,
+                                 target_halfwidth_g_cm3=sp.target_halfwidth_g_cm3, max_seeds=sp.max_seeds,
+                                 bootstrap_resamples=sp.bootstrap_resamples)
     win1 = stage1.window
     notes = []
     t_opt = win1.optimal_thickness_mm
@@ -133,7 +144,9 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
         "case": case.model_dump(),
         "material": mat.key,
         "spreading": {"window": win1.model_dump(), "rows": stage1.rows, "failed": stage1.failed,
-                      "files": stage1.files, "wall_s": stage1.wall_s},
+                      "files": stage1.files, "wall_s": stage1.wall_s, "trends": stage1.trends,
+                      "bulk_density": stage1.bulk_density.model_dump() if stage1.bulk_density else None,
+                      "seeds_per_point": stage1.seeds_per_point},
         "layer_thickness_mm": t_opt,
         "packing_fraction": pf,
         "sintering": stage2,

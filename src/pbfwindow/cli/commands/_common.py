@@ -8,6 +8,7 @@ from ...sintering.calibration import apply_calibration
 from ...sintering.laser import DEFAULT_MACHINE, SPOT_DIAMETER_MM, spot_radius_m
 from ...sintering.track import SinteringSettings
 from ...sintering.window import LaserWindow
+from ...spreading.trends import TrendReport, describe_trend
 from ...spreading.window import SpreadingWindow
 
 
@@ -93,3 +94,22 @@ def print_spreading_window(window: SpreadingWindow, label: str | None = None):
 def print_files(files):
     for k, v in (files or {}).items():
         print(f"  {k}: {v}")
+
+
+def print_bulk_density(res):
+    """One line: rho_bulk,DEM against the material's measured (tap) density."""
+    print(f"{res.material}: rho_bulk,DEM = {res.density_g_cm3:.4f} g/cm3 (packing {res.packing_fraction:.3f}, "
+          f"{res.spheres} spheres, seed {res.seed}) vs measured tap density {res.tap_density_g_cm3:.4f} g/cm3 "
+          f"(ratio {res.ratio_to_tap:.3f})")
+
+
+def print_trends(trends: dict | None):
+    """The trends with their 95 % intervals and the optimal-thickness bootstrap shares."""
+    if not trends:
+        return
+    rep = TrendReport.model_validate(trends)
+    for t in rep.trends:
+        print("  " + describe_trend(t))
+    for o in rep.optimal:
+        shares = ", ".join(f"{k}: {v:.2f}" for k, v in o.shares.items())
+        print(f"  {o.material}: optimal thickness over {o.resamples} bootstrap resamples of the seeds: {shares}")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from ...io import read_toml
 from ...spreading.study import run_spreading_study
-from ._common import print_files, print_spreading_window
+from ...errors import InputError
+from ._common import print_bulk_density, print_files, print_spreading_window, print_trends
 
 NAME = "spreading-study"
 HELP = "run the spreading design (METHOD 2.2) and derive the spreading window and optimal thickness"
@@ -25,6 +26,12 @@ def add_arguments(p):
     p.add_argument("--scheduler", default="local",
                    help="'local' (a Dask LocalCluster, default), 'none' (in this process) or an address")
     p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: cores)")
+    p.add_argument("--bulk-density", default="simulate", metavar="simulate|off|KG_M3",
+                   help="rho_bulk,DEM for the relative densities: simulate it (default, cached in --out), "
+                        "'off', or a value in kg/m3")
+    p.add_argument("--target-halfwidth-g-cm3", type=float, default=None,
+                   help="add seeds to a point until the 95 %% half-width of its mean density is <= this")
+    p.add_argument("--max-seeds", type=int, default=12, help="cap of seeds per point with --target-halfwidth-g-cm3")
     p.add_argument("--out", default="spreading-out", metavar="DIR")
     p.add_argument("--quiet", action="store_true")
 
@@ -40,12 +47,30 @@ def case_overrides(args) -> dict:
     return case
 
 
+def bulk_density_arg(text: str):
+    """--bulk-density: 'simulate', 'off' (None) or a density in kg/m3."""
+    if text in ("simulate", "off"):
+        return None if text == "off" else text
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not v > 0:
+        raise InputError("--bulk-density", text, "must be 'simulate', 'off' or a density in kg/m3 > 0")
+    return v
+
+
 def run(args) -> int:
     sched = None if args.scheduler == "none" else args.scheduler
     res = run_spreading_study(args.material, design=args.design, seeds=args.seeds, speeds_m_s=args.speeds_m_s,
                               thicknesses_mm=args.thicknesses_mm, case=case_overrides(args), out_dir=args.out,
-                              scheduler=sched, workers=args.workers, progress=not args.quiet)
+                              scheduler=sched, workers=args.workers, progress=not args.quiet,
+                              bulk_density_kg_m3=bulk_density_arg(args.bulk_density),
+                              target_halfwidth_g_cm3=args.target_halfwidth_g_cm3, max_seeds=args.max_seeds)
     print(f"{len(res.rows)} runs in {res.wall_s:.0f} s ({res.reused} reused, {len(res.failed)} failed)")
+    if res.bulk_density is not None:
+        print_bulk_density(res.bulk_density)
     print_spreading_window(res.window)
+    print_trends(res.trends)
     print_files(res.files)
     return 0

@@ -1,0 +1,89 @@
+"""Plots of the spreading trends with their intervals, and the optimal-thickness bootstrap
+(bare matplotlib Figures written by pbfwindow.plotting.save_png); `write_trend_report`
+writes them with trends.json."""
+
+from __future__ import annotations
+
+from typing import Iterable, Mapping
+
+import numpy as np
+
+from ..io import inside, write_json
+from ..plotting import Figure, save_png
+from .trends import TRENDS, OptimalThicknessUncertainty, Trend, TrendReport, sweep_rows, trend_report
+from .window import SpreadingWindow, aggregate_seeds, spreading_rows
+
+_LABEL = {"layer_thickness_mm": "layer thickness t (mm)", "speed_m_s": "roller speed u (m/s)",
+          "density_mean_g_cm3": "layer density (g/cm³)", "density_sd_g_cm3": "density SD over Ω1–Ω9 (g/cm³)"}
+
+
+def _fit_text(t: Trend) -> str:
+    if t.fit is None:
+        return f"no fit: {t.reason}"
+    f = t.fit
+    v = "resolved" if f.resolved else "not resolved"
+    if t.agrees is not None and f.resolved:
+        v += ", as METHOD 2.3" if t.agrees else ", opposite to METHOD 2.3"
+    return f"slope {f.slope:.3g}\n95 % [{f.ci95_low:.3g}, {f.ci95_high:.3g}]\n{v}"
+
+
+def plot_trends(rows: list[dict], trends: list[Trend], path) -> str:
+    """One row per material, one column per METHOD 2.3 trend: seeds (dots), point means with
+    95 % intervals over seeds (error bars), the least-squares line and its slope interval."""
+    mats = sorted({r["material"] for r in rows})
+    by = {(t.material, t.name): t for t in trends}
+    fig = Figure(figsize=(4.3 * len(TRENDS), 3.4 * len(mats)))
+    axes = fig.subplots(len(mats), len(TRENDS), squeeze=False)
+    for i, m in enumerate(mats):
+        for j, (name, x, y, _) in enumerate(TRENDS):
+            ax = axes[i, j]
+            sw, v = sweep_rows(rows, m, x)
+            t = by.get((m, name))
+            if sw:
+                ax.plot([r[x] for r in sw], [r[y] for r in sw], ".", color="0.6", ms=4, label="seeds")
+                agg = aggregate_seeds(sw, [y])
+                xs = [p[x] for p in agg]
+                ax.errorbar(xs, [p[y + "_mean"] for p in agg], yerr=[p[y + "_ci95"] or 0.0 for p in agg],
+                            fmt="o", capsize=3, color="tab:blue", label="mean ± 95 %")
+                if t is not None and t.fit is not None:
+                    xx = np.linspace(min(xs), max(xs), 2)
+                    ax.plot(xx, t.fit.intercept + t.fit.slope * xx, "-", color="tab:red", label="least squares")
+            if t is not None:
+                ax.text(0.02, 0.97, _fit_text(t), transform=ax.transAxes, va="top", fontsize=7,
+                        bbox=dict(boxstyle="round", fc="white", alpha=0.8))
+            fixed = "" if v is None else (f" (u = {v:g} m/s)" if x == "layer_thickness_mm" else f" (t = {v:g} mm)")
+            ax.set_title(f"{m}: {name.replace('_', ' ')}{fixed}", fontsize=9)
+            ax.set_xlabel(_LABEL[x])
+            ax.set_ylabel(_LABEL[y])
+        axes[i, 0].legend(fontsize=7, loc="lower right")
+    return str(save_png(fig, path, dpi=110))
+
+
+def plot_bootstrap(optimal: list[OptimalThicknessUncertainty], path) -> str:
+    """Share of bootstrap resamples over seeds choosing each optimal thickness, per material."""
+    fig = Figure(figsize=(4.5 * max(1, len(optimal)), 3.4))
+    axes = fig.subplots(1, max(1, len(optimal)), squeeze=False)[0]
+    for ax, o in zip(axes, optimal):
+        keys = sorted(o.shares, key=lambda k: (k == "none", float(k) if k != "none" else 0.0))
+        cols = ["tab:green" if o.optimal_thickness_mm is not None and k == f"{o.optimal_thickness_mm:g}"
+                else "0.6" for k in keys]
+        ax.bar(keys, [o.shares[k] for k in keys], color=cols)
+        ax.set_ylim(0, 1)
+        ax.set_xlabel("optimal thickness chosen (mm)")
+        ax.set_ylabel(f"share of {o.resamples} resamples")
+        sp = "" if o.speed_m_s is None else f" at {o.speed_m_s:g} m/s"
+        ax.set_title(f"{o.material}{sp}: full data → "
+                     + ("none" if o.optimal_thickness_mm is None else f"{o.optimal_thickness_mm:g} mm"), fontsize=9)
+    return str(save_png(fig, path, dpi=110))
+
+
+def write_trend_report(rows: Iterable[Mapping], windows: Mapping[str, SpreadingWindow], out_dir, *,
+                       resamples: int = 400, material_models: Mapping | None = None) -> tuple[TrendReport, dict]:
+    """trends.json (TrendReport) and its two plots; returns (report, {name: path})."""
+    rows = spreading_rows(rows)
+    rep = trend_report(rows, windows, resamples=resamples, material_models=material_models)
+    files = {"trends_png": plot_trends(rows, rep.trends, inside(out_dir, "spreading_trends.png"))}
+    if rep.optimal:
+        files["bootstrap_png"] = plot_bootstrap(rep.optimal, inside(out_dir, "spreading_optimal_bootstrap.png"))
+    files["trends_json"] = str(write_json(inside(out_dir, "trends.json"), rep))
+    return rep, files
