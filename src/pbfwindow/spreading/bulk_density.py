@@ -253,6 +253,7 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
             if eng.steps * dt >= t_land and st.gravity_factor != 1.0:
                 eng.gravity = GRAVITY * st.gravity_factor
             eng.run(min(chunk, n_max - eng.steps))
+            eng.rebuild()     # a chunk that ends on a stale Verlet list must not start the next one
             ke = eng.kinetic_energy() / max(1, int(np.count_nonzero(mov & (eng.bactive != 0))))
             if bar is not None:
                 bar.n = eng.steps

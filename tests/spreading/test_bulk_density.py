@@ -1,0 +1,100 @@
+"""Simulated poured bulk density: the strike-off / mass counting on known packings, the cup
+wall's contact parameters, and a small real pour."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pbfwindow.errors import InputError
+from pbfwindow.spreading.bulk_density import (BulkDensitySettings, _par_with_cup_wall, measure_box,
+                                              packing_profile, simulated_bulk_density)
+from pbfwindow.spreading.dem import load_dem, pair_table
+
+R = 20e-6
+
+
+def simple_cubic(n, r=R, period_y=None):
+    a = 2 * r
+    i = np.arange(n)
+    g = np.stack(np.meshgrid(i, i, i, indexing="ij"), -1).reshape(-1, 3)
+    return (g + 0.5) * a
+
+
+def fcc(n, r=R):
+    a = 2 * math.sqrt(2) * r                   # touching along the face diagonals
+    i = np.arange(n)
+    cells = np.stack(np.meshgrid(i, i, i, indexing="ij"), -1).reshape(-1, 1, 3)
+    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    return ((cells + basis).reshape(-1, 3)) * a, a
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.37, 0.81])
+def test_simple_cubic_lattice_gives_pi_over_6_whatever_the_box_cuts(offset):
+    """Whole lattice periods in x and y (at any offset: the side faces cut spheres), and in z
+    from a plane of centres to a plane where spheres touch (4.5 periods): pi/6 exactly, by
+    the profile's symmetry.  Counting centres would give 5 planes in 4.5 periods instead."""
+    pos = simple_cubic(10)
+    rho = 1300.0
+    a = 2 * R
+    lo = (2 + offset) * a
+    z0 = 2.5 * a                                              # a plane of centres
+    box = (lo, lo + 5 * a, lo + 0.3 * a, lo + 5.3 * a, z0, z0 + 4.5 * a)
+    m, phi = measure_box(pos, np.full(len(pos), R), np.full(len(pos), rho), np.zeros(len(pos), int), [rho], box)
+    assert phi == pytest.approx(math.pi / 6, rel=1e-9)
+    assert m == pytest.approx(math.pi / 6 * rho * 5 * 5 * 4.5 * a**3, rel=1e-9)
+    inside = np.all((pos >= np.array(box[::2])) & (pos < np.array(box[1::2])), axis=1)
+    phi_centres = inside.sum() * 4 / 3 * math.pi * R**3 / (5 * 5 * 4.5 * a**3)
+    assert abs(phi_centres - math.pi / 6) > 0.05
+    # a strike-off h above a plane of centres cuts every sphere of it: the slice pi (r^2 h - h^3 / 3)
+    h = 0.6 * R
+    m, _ = measure_box(pos, np.full(len(pos), R), np.full(len(pos), rho), np.zeros(len(pos), int), [rho],
+                       (lo, lo + 5 * a, lo, lo + 5 * a, z0, z0 + h))
+    assert m == pytest.approx(25 * rho * math.pi * (R**2 * h - h**3 / 3), rel=1e-9)
+
+
+def test_fcc_lattice_and_the_periodic_y_images():
+    pos, a = fcc(6)
+    n = len(pos)
+    rho = np.full(n, 1780.0)
+    # y periodic with period 6 a: a box across the whole period wraps the cut spheres round
+    W = 6 * a
+    box = (1.3 * a, 4.3 * a, 0.0, W, 1.7 * a, 4.7 * a)
+    m, phi = measure_box(pos, np.full(n, R), rho, np.zeros(n, int), [1780.0], box, period_y_m=W)
+    assert phi == pytest.approx(math.pi / (3 * math.sqrt(2)), rel=1e-9)
+    # two species: the packing sums volumes, the mass sums each species' own density
+    spec = (np.arange(n) % 2).astype(int)
+    rho2 = np.where(spec == 0, 1300.0, 1780.0)
+    m2, phi2 = measure_box(pos, np.full(n, R), rho2, spec, [1300.0, 1780.0], box, period_y_m=W)
+    assert phi2 == pytest.approx(phi, rel=1e-9)
+    assert m2 / (3 * a * W * 3 * a) == pytest.approx(phi * 0.5 * (1300 + 1780), rel=0.02)
+    prof = packing_profile(pos, np.full(n, R), rho, np.zeros(n, int), [1780.0], (1.3 * a, 4.3 * a),
+                           (0.0, W), np.array([1.0, 2.0, 3.0, 4.0]) * a, period_y_m=W)
+    assert prof == pytest.approx([math.pi / (3 * math.sqrt(2))] * 3, rel=1e-9)
+    with pytest.raises(InputError):
+        measure_box(pos, np.full(n, R), rho, np.zeros(n, int), [1780.0], (1, 0, 0, 1, 0, 1))
+
+
+def test_cup_wall_species_interacts_like_the_wall():
+    par = pair_table(load_dem("peek-cf30"))
+    S = par.shape[0] - 1
+    out, k = _par_with_cup_wall(par)
+    assert k == S and out.shape == (S + 2, S + 2, par.shape[2])
+    assert np.array_equal(out[:S, :S], par[:S, :S])
+    for s in range(S):
+        assert np.array_equal(out[k, s], par[S, s]) and np.array_equal(out[s, k], par[s, S])
+        assert np.array_equal(out[S + 1, s], par[S, s])      # the substrate is still the wall
+    assert out[k, 0, 5] == 0.0                               # no adhesion on the cup wall
+
+
+@pytest.mark.slow
+def test_a_small_real_pour_packs_in_the_physical_range():
+    """A cohesive PEEK pour (JKR, rolling friction) settles looser than random close packing
+    (0.64) and denser than the loosest cohesive packings (~0.35 at this Bond number)."""
+    st = BulkDensitySettings(cup_length_d50=9.0, cup_width_d50=5.0, fill_height_d50=10.0, max_time_s=6e-3)
+    r = simulated_bulk_density("peek", seed=1, settings=st)
+    assert r.settled and r.particles_lost == 0
+    assert 0.35 <= r.packing_fraction <= 0.64
+    assert r.density_kg_m3 == pytest.approx(r.packing_fraction * 1300.0, rel=1e-9)
+    assert r.box_m[5] > r.box_m[4] and r.box_m[4] > 0
+    assert 300 <= r.spheres <= 2000
