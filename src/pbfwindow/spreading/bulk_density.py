@@ -17,9 +17,12 @@ and measured:
   0.3 / stretch) and every body is given the downward speed sqrt(2 g h) of a fall from
   the funnel outlet (ISO 60: 20-30 mm above the cup; `drop_height_m`).  Each particle
   reaches the growing bed at about that speed, one after the other, as in a pour.
-* **Settle.** Gravity and cohesion act until the mean kinetic energy per body falls
-  below `ke_fraction` x (m g D50) of a median particle, at least `min_settle_time_s`
-  after the last body landed.
+* **Settle.** Gravity and cohesion act, at least `min_settle_time_s` after the last body
+  landed, until the packing in the measuring box changes by less than
+  `packing_tolerance` between two checks `check_interval_s` apart and the median body
+  speed is below `settle_speed_m_s`.  (A kinetic-energy threshold does not work here: a
+  few bodies at the top surface keep rattling at ~0.1 m/s for milliseconds and carry
+  most of the kinetic energy, while the bulk below has come to rest.)
 * **Measure (strike-off).** The bulk density is the mass inside a measuring box divided
   by its volume: x at least `wall_margin_d90` D90 away from either wall (no wall
   effect), the whole periodic width in y, z from `bottom_margin_d90` D90 above the
@@ -80,7 +83,10 @@ class BulkDensitySettings(BaseModel):
     top_margin_d90: float = Field(1.0, ge=0, description="strike-off depth below the surface, in D90")
     min_settle_time_s: float = Field(0.5e-3, ge=0, description="settle after the last body has landed")
     max_time_s: float = Field(15e-3, gt=0, description="simulated time limit of pour + settle")
-    ke_fraction: float = Field(1e-3, gt=0, description="settled when KE per body < this x m g D50")
+    check_interval_s: float = Field(0.25e-3, gt=0, description="settle check every this simulated time")
+    packing_tolerance: float = Field(0.002, gt=0, description="settled: box packing changed less than this "
+                                                              "since the last check ...")
+    settle_speed_m_s: float = Field(2e-3, gt=0, description="... and the median body speed is below this")
     gravity_factor: float = Field(1.0, ge=1.0, le=1000.0, description="gravity multiplier during the settle")
     profile_bin_d50: float = Field(0.5, gt=0, description="packing-profile bin height, in D50")
     # the particle model: as the spreading case (SpreadCase fields of the same names)
@@ -118,7 +124,8 @@ class BulkDensityResult(BaseModel):
     steps: int
     simulated_time_s: float
     kinetic_energy_per_body_J: float
-    settled: bool
+    median_speed_m_s: float
+    settled: bool = Field(description="the box packing stopped changing and the bodies came to rest")
     particles_lost: int
     wall_s: float
     settings: BulkDensitySettings
@@ -238,60 +245,75 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
     g = 9.81
     fall = max(0.0, top - H)          # the last body's fall onto the bed: fall = v0 t + g t^2 / 2
     t_land = (math.sqrt(v0 * v0 + 2.0 * g * fall) - v0) / g
-    m50 = dem.species[k0].density_kg_m3 * math.pi / 6 * d50**3
-    ke_lim = st.ke_fraction * m50 * g * d50
     mov = eng.bfixed == 0
-    chunk = max(1, int(round(0.1e-3 / dt)))
+    powder = np.r_[np.ones(n_p, bool), np.zeros(len(wpos), bool)]
+    rad_all, rho_all = np.concatenate([rad, wrad]), np.concatenate([rho, np.zeros(len(wpos))])
+    spec_all = np.concatenate([spec, np.zeros(len(wpos), np.int64)])
+    rho_solid = np.array([s.density_kg_m3 for s in dem.species])
+    x0, x1 = st.wall_margin_d90 * d90, L - st.wall_margin_d90 * d90
+    if x1 - x0 < d90:
+        raise InputError("wall_margin_d90", st.wall_margin_d90, f"leaves no measuring box in a cup of {L:g} m")
+    z0 = st.bottom_margin_d90 * d90
+
+    def powder_now():
+        active = np.empty(eng.n_spheres, bool)
+        active[eng.order] = eng.bactive[eng.sbody] != 0
+        keep = powder & active
+        return eng.sphere_positions()[keep], rad_all[keep], rho_all[keep], spec_all[keep]
+
+    def strike_off():
+        """(box, mass, packing, surface p5) of the powder as it lies now."""
+        P, Rr, RHO, SP = powder_now()
+        _, _, hm = height_map(P, Rr, (x0, x1), (0.0, W), 0.25 * d50, 0.0, W)
+        surf = float(np.percentile(hm, 5))
+        z1 = surf - st.top_margin_d90 * d90
+        if z1 - z0 < d90:
+            return None, 0.0, math.nan, surf
+        box = (x0, x1, 0.0, W, z0, z1)
+        m, phi = measure_box(P, Rr, RHO, SP, rho_solid, box, W)
+        return box, m, phi, surf
+
+    chunk = max(1, int(round(st.check_interval_s / dt)))
     n_min = int(round((t_land + st.min_settle_time_s) / dt))
     n_max = int(round(st.max_time_s / dt))
-    bar = None
-    if progress:
-        bar = tqdm(total=n_max, unit="step", desc=f"bulk density {mat.key} s{seed}", mininterval=1.0)
-    ke = math.inf
+    bar = tqdm(total=n_max, unit="step", desc=f"bulk density {mat.key} s{seed}", mininterval=1.0) \
+        if progress else None
+    phi_prev, settled, v_med = math.nan, False, math.inf
     try:
         while eng.steps < n_max:
             if eng.steps * dt >= t_land and st.gravity_factor != 1.0:
                 eng.gravity = GRAVITY * st.gravity_factor
             eng.run(min(chunk, n_max - eng.steps))
             eng.rebuild()     # a chunk that ends on a stale Verlet list must not start the next one
-            ke = eng.kinetic_energy() / max(1, int(np.count_nonzero(mov & (eng.bactive != 0))))
+            v_med = float(np.median(np.linalg.norm(eng.bv[mov & (eng.bactive != 0)], axis=1)))
             if bar is not None:
                 bar.n = eng.steps
-                bar.set_postfix_str(f"KE/body={ke:.2e} J (limit {ke_lim:.1e})", refresh=False)
+                bar.set_postfix_str(f"median speed {v_med:.2e} m/s, packing {phi_prev:.4f}", refresh=False)
                 bar.refresh()
-            if eng.steps >= n_min and ke < ke_lim:
-                break
+            if eng.steps >= n_min:
+                phi = strike_off()[2]
+                settled = bool(abs(phi - phi_prev) < st.packing_tolerance and v_med < st.settle_speed_m_s)
+                phi_prev = phi
+                if settled:
+                    break
     finally:
         if bar is not None:
             bar.close()
-    if st.gravity_factor != 1.0:      # back to 1 g for the measurement (elastic recovery only)
-        eng.gravity = GRAVITY
+    eng.gravity = GRAVITY
     # --- strike off and measure ---
-    pos = eng.sphere_positions()
-    active = np.empty(eng.n_spheres, bool)
-    active[eng.order] = eng.bactive[eng.sbody] != 0
-    pw = np.r_[np.ones(n_p, bool), np.zeros(len(wpos), bool)] & active
-    P, R, RHO, SP = pos[pw], np.concatenate([rad, wrad])[pw], np.concatenate([rho, np.zeros(len(wpos))])[pw], \
-        np.concatenate([spec, np.zeros(len(wpos), np.int64)])[pw]
-    rho_solid = np.array([s.density_kg_m3 for s in dem.species])
-    x0, x1 = st.wall_margin_d90 * d90, L - st.wall_margin_d90 * d90
-    if x1 - x0 < d90:
-        raise InputError("wall_margin_d90", st.wall_margin_d90, f"leaves no measuring box in a cup of {L:g} m")
-    _, _, hm = height_map(P, R, (x0, x1), (0.0, W), 0.25 * d50, 0.0, W)
-    surf = float(np.percentile(hm, 5))
-    z0 = st.bottom_margin_d90 * d90
-    z1 = surf - st.top_margin_d90 * d90
-    if z1 - z0 < d90:
-        raise InputError("fill_height_d50", st.fill_height_d50, f"the settled powder (surface {surf:.3g} m) leaves less than one D90 "
-                                             f"between the bottom and top margins; pour more")
-    box = (x0, x1, 0.0, W, z0, z1)
-    m_box, phi = measure_box(P, R, RHO, SP, rho_solid, box, W)
+    box, m_box, phi, surf = strike_off()
+    if box is None:
+        raise InputError("fill_height_d50", st.fill_height_d50, f"the settled powder (surface {surf:.3g} m) leaves "
+                         "less than one D90 between the bottom and top margins; pour more")
+    P, Rr, RHO, SP = powder_now()
+    x0, x1, _, _, z0, z1 = box
     vol = (x1 - x0) * W * (z1 - z0)
     edges = np.arange(0.0, surf + 1e-12, st.profile_bin_d50 * d50)
-    prof = packing_profile(P, R, RHO, SP, rho_solid, (x0, x1), (0.0, W), edges, W)
+    prof = packing_profile(P, Rr, RHO, SP, rho_solid, (x0, x1), (0.0, W), edges, W)
     rho_b = m_box / vol
     over = rho_b * g * (surf - 0.5 * (z0 + z1))
     tap = mat.powder.tap_density_kg_m3
+    ke = eng.kinetic_energy() / max(1, int(np.count_nonzero(mov & (eng.bactive != 0))))
     return BulkDensityResult(
         material=mat.key, seed=int(seed), density_kg_m3=rho_b, density_g_cm3=rho_b / 1000.0, packing_fraction=phi,
         tap_density_g_cm3=tap / 1000.0, ratio_to_tap=rho_b / tap, spheres=n_p, bodies=len(bodies),
@@ -299,7 +321,7 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
         iso60_overburden_Pa=rho_b * g * 0.5 * ISO60_CUP_DEPTH_M,
         profile_z_m=list(0.5 * (edges[1:] + edges[:-1])), profile_packing=[float(v) for v in prof],
         impact_speed_m_s=v0, time_step_s=dt, steps=int(eng.steps), simulated_time_s=float(eng.time_s),
-        kinetic_energy_per_body_J=float(ke), settled=bool(ke < ke_lim), particles_lost=int(eng.lost),
+        kinetic_energy_per_body_J=float(ke), median_speed_m_s=v_med, settled=settled, particles_lost=int(eng.lost),
         wall_s=time.perf_counter() - t_wall, settings=st)
 
 
@@ -335,18 +357,19 @@ def bulk_density_over_seeds(material: str = "peek", *, seeds=(0,), settings=None
                               seeds=seeds, runs=runs)
 
 
-def plot_packing_profile(summary: BulkDensitySummary, path) -> str:
+def plot_packing_profile(runs: list[BulkDensityResult], path) -> str:
     """Packing fraction against height in the measuring columns, each seed, with the box marked."""
     from ..plotting import Figure, save_png
+    rho = float(np.mean([r.density_g_cm3 for r in runs]))
     fig = Figure(figsize=(5.0, 4.2))
     ax = fig.subplots()
-    for r in summary.runs:
+    for r in runs:
         z = np.asarray(r.profile_z_m) * 1e3
         ax.plot(r.profile_packing, z, "-o", ms=3, label=f"seed {r.seed}: box {r.packing_fraction:.3f}")
         ax.axhspan(r.box_m[4] * 1e3, r.box_m[5] * 1e3, color="tab:green", alpha=0.08)
     ax.set_xlabel("packing fraction")
     ax.set_ylabel("height above the cup bottom (mm)")
-    ax.set_title(f"{summary.material}: poured cup, rho_bulk,DEM = {summary.density_g_cm3:.3f} g/cm³\n"
-                 f"(measured tap density {summary.tap_density_g_cm3:.3f} g/cm³; shaded: measuring box)", fontsize=9)
+    ax.set_title(f"{runs[0].material}: poured cup, rho_bulk,DEM = {rho:.3f} g/cm³\n"
+                 f"(measured tap density {runs[0].tap_density_g_cm3:.3f} g/cm³; shaded: measuring box)", fontsize=9)
     ax.legend(fontsize=7)
     return str(save_png(fig, path, dpi=120))

@@ -29,7 +29,7 @@ from .lammps.detect import find_lammps
 from .lammps.run import LammpsRunError
 from .lammps.spread import spread_lammps
 from ..stats import seeds_to_add
-from .bulk_density import BulkDensityResult, BulkDensitySettings, simulated_bulk_density
+from .bulk_density import BulkDensityResult, BulkDensitySettings, plot_packing_profile, simulated_bulk_density
 from .layer import analyze_layer
 from .window import SpreadingWindow, make_criteria
 
@@ -277,6 +277,7 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
                                  reason="every spreading run failed")
     if bulk is not None:
         files["bulk_density_json"] = str(bulk_density_path(root, mat.key))
+        files["bulk_density_png"] = plot_packing_profile([bulk], inside(root, f"bulk_density_{mat.key}.png"))
     return SpreadingStudyRun(rows=rows, window=window, failed=failed, files=files,
                              wall_s=time.perf_counter() - t0, reused=reused, bulk_density=bulk, trends=trends,
                              seeds_per_point=counts)

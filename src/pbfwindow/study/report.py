@@ -80,6 +80,8 @@ def write_report(study: dict, path) -> Path:
         [{"criterion": k, "value": v} for k, v in (w1.get("criteria") or {}).items()], ["criterion", "value"]))
     cols = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3", "density_sd_g_cm3",
             "packing_fraction", "surface_sq_um", "bare_fraction", "bare_patch_fraction", "particles", "wall_s"]
+    if sp["rows"] and "relative_density" in sp["rows"][0]:
+        cols.insert(cols.index("density_sd_g_cm3"), "relative_density")
     parts.append("<h3>Runs</h3>" + _table(sp["rows"], cols))
     if sp.get("failed"):
         parts.append("<h3>Failed runs</h3><pre>" + html.escape(json.dumps(sp["failed"], indent=1)) + "</pre>")
@@ -90,6 +92,7 @@ def write_report(study: dict, path) -> Path:
     for key, f in sp["files"].items():
         if key.startswith("window_"):
             parts.append(_img(f, "spreading window"))
+    parts.append(_spreading_statistics_section(sp))
     parts.append("<h2>Stage 2: sintering</h2>")
     for name, s2 in study["sintering"].items():
         parts.append(f"<h3>{html.escape(name)} porosity = {s2['porosity']:.3f}</h3>")
@@ -161,4 +164,57 @@ def _heterogeneous_section(study: dict) -> str:
                                                 "over_sintering_fraction"]))
         files = h.get("files", {})
         parts.append(_img(files.get("window_png", ""), f"laser window on the mapped {name} layer"))
+    return "\n".join(parts)
+
+
+def _spreading_statistics_section(sp: dict) -> str:
+    """rho_bulk,DEM against the measured density, the METHOD 2.3 trends with their 95 %
+    intervals, and the optimal thickness's bootstrap shares, as tables and plots."""
+    parts = []
+    bd = sp.get("bulk_density")
+    if bd:
+        parts.append("<h3>Poured bulk density of the simulated powder</h3>")
+        rows = [{"quantity": "rho_bulk,DEM (g/cm³), poured cup, seed " + str(bd["seed"]),
+                 "value": f"{bd['density_g_cm3']:.4f}"},
+                {"quantity": "packing fraction of the poured spheres", "value": f"{bd['packing_fraction']:.4f}"},
+                {"quantity": "measured tap density of the powder (g/cm³), METHOD 1.3",
+                 "value": f"{bd['tap_density_g_cm3']:.4f}"},
+                {"quantity": "rho_bulk,DEM / measured tap density", "value": f"{bd['ratio_to_tap']:.3f}"},
+                {"quantity": "spheres poured", "value": bd["spheres"]},
+                {"quantity": "overburden at the measuring box, DEM cup vs 100 mL ISO 60 cup (Pa)",
+                 "value": f"{bd['overburden_Pa']:.2g} vs {bd['iso60_overburden_Pa']:.3g}"}]
+        parts.append(_table(rows, ["quantity", "value"]))
+        parts.append("<p>Every layer's relative_density is its density over rho_bulk,DEM: the packing of the "
+                     "same spheres poured loosely, so it does not carry the sphere model's own offset.</p>")
+        parts.append(_img(sp["files"].get("bulk_density_png", ""), "packing profile of the poured cup"))
+    tr = sp.get("trends") or {}
+    if tr.get("trends"):
+        parts.append("<h3>Trends (METHOD 2.3): least-squares slope over the seeds, 95 % interval</h3>")
+        rows = []
+        for t in tr["trends"]:
+            f = t.get("fit")
+            rows.append({"material": t["material"], "trend": t["name"] + (f" vs {t['reference']}" if t.get("reference")
+                                                                          else ""),
+                         "sweep": ", ".join(f"{k} = {v:g}" for k, v in (t.get("fixed") or {}).items() if v is not None),
+                         "slope": f["slope"] if f else t.get("reason"),
+                         "95 % low": f["ci95_low"] if f else "", "95 % high": f["ci95_high"] if f else "",
+                         "n": f["n"] if f else "", "resolved": f["resolved"] if f else "",
+                         "expected sign": {1: "+", -1: "−"}.get(t.get("expected_sign"), ""),
+                         "agrees": "" if t.get("agrees") is None else t["agrees"]})
+        parts.append(_table(rows, ["material", "trend", "sweep", "slope", "95 % low", "95 % high", "n", "resolved",
+                                   "expected sign", "agrees"]))
+    if tr.get("optimal"):
+        parts.append("<h3>Optimal thickness: share of bootstrap resamples over seeds choosing each t</h3>")
+        rows = [{"material": o["material"], "speed (m/s)": o["speed_m_s"], "optimal t, all seeds (mm)":
+                 o["optimal_thickness_mm"], "resamples": o["resamples"],
+                 "shares": ", ".join(f"{k}: {v:.2f}" for k, v in o["shares"].items())} for o in tr["optimal"]]
+        parts.append(_table(rows, ["material", "speed (m/s)", "optimal t, all seeds (mm)", "resamples", "shares"]))
+    for key, cap in (("trends_png", "trends with 95 % intervals and least-squares fits"),
+                     ("bootstrap_png", "optimal thickness over bootstrap resamples")):
+        if key in sp.get("files", {}):
+            parts.append(_img(sp["files"][key], cap))
+    counts = sp.get("seeds_per_point") or {}
+    if counts and len(set(counts.values())) > 1:
+        parts.append("<h3>Seeds per point (added until the target precision)</h3>"
+                     + _table([{"point": k, "seeds": v} for k, v in sorted(counts.items())], ["point", "seeds"]))
     return "\n".join(parts)

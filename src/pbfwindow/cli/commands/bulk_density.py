@@ -32,7 +32,7 @@ def run(args) -> int:
     summary = bulk_density_over_seeds(args.material, seeds=range(max(1, args.seeds)), settings=settings,
                                       progress=not args.quiet)
     files = {"json": str(write_json(inside(root, "bulk_density.json"), summary)),
-             "profile_png": plot_packing_profile(summary, inside(root, "bulk_density_profile.png"))}
+             "profile_png": plot_packing_profile(summary.runs, inside(root, "bulk_density_profile.png"))}
     for r in summary.runs:
         print_bulk_density(r)
     if len(summary.runs) > 1:
