@@ -29,6 +29,9 @@ def test_study_end_to_end(tmp_path, coarse_material, tiny_case, loose_criteria):
     assert saved["layer_thickness_mm"] == study["layer_thickness_mm"]
     html = (tmp_path / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 3 and "Every input" in html and "pbfwindow" in html
+    # the trends with their intervals, the bootstrap shares and the relative densities are reported
+    assert "Trends (METHOD 2.3)" in html and "bootstrap resamples" in html and "relative_density" in html
+    assert saved["spreading"]["trends"]["trends"] and saved["spreading"]["rows"][0]["relative_density"] > 0
     # both beds have a window at the optimal thickness; nothing went wrong
     assert study["notes"] == []
     windows = {}

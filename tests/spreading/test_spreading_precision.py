@@ -1,0 +1,22 @@
+"""Seeds by precision inside the spreading study runner (tiny coarse runs: the orchestration)."""
+
+import pytest
+
+from pbfwindow.spreading.study import run_spreading_study
+
+
+def test_seeds_are_added_until_the_target_or_the_cap(tmp_path, coarse_material, tiny_case, loose_criteria):
+    kw = dict(design="thickness", seeds=2, speeds_m_s=[0.4], thicknesses_mm=[0.15], case=tiny_case,
+              criteria=loose_criteria, scheduler=None, progress=False, bulk_density_kg_m3=None,
+              bootstrap_resamples=20)
+    # an unreachable target: the point runs up to the cap, the added seeds are real runs
+    capped = run_spreading_study(coarse_material, out_dir=tmp_path / "a", target_halfwidth_g_cm3=1e-9,
+                                 max_seeds=4, **kw)
+    assert capped.seeds_per_point == {"u0.4_t0.15": 4}
+    assert sorted(r["seed"] for r in capped.rows) == [0, 1, 2, 3]
+    assert len({r["density_mean_g_cm3"] for r in capped.rows}) == 4
+    # a loose target is met by the first seeds: nothing is added
+    loose = run_spreading_study(coarse_material, out_dir=tmp_path / "a", target_halfwidth_g_cm3=10.0,
+                                max_seeds=4, **kw)
+    assert loose.seeds_per_point == {"u0.4_t0.15": 2} and len(loose.rows) == 2
+    assert loose.reused == 2
