@@ -91,10 +91,17 @@ def test_cup_wall_species_interacts_like_the_wall():
 def test_a_small_real_pour_packs_in_the_physical_range():
     """A cohesive PEEK pour (JKR, rolling friction) settles looser than random close packing
     (0.64) and denser than the loosest cohesive packings (~0.35 at this Bond number)."""
-    st = BulkDensitySettings(cup_length_d50=9.0, cup_width_d50=5.0, fill_height_d50=10.0, max_time_s=6e-3)
+    # a small cup, a shorter rain, and G = 1e7 Pa (as the angle-of-repose test) for a ~3x
+    # larger time step: minutes, not tens of minutes
+    st = BulkDensitySettings(cup_length_d50=9.0, cup_width_d50=5.0, fill_height_d50=10.0, rain_stretch=2.5,
+                             shear_modulus_Pa=1e7, max_time_s=8e-3)
     r = simulated_bulk_density("peek", seed=1, settings=st)
     assert r.settled and r.particles_lost == 0
     assert 0.35 <= r.packing_fraction <= 0.64
     assert r.density_kg_m3 == pytest.approx(r.packing_fraction * 1300.0, rel=1e-9)
     assert r.box_m[5] > r.box_m[4] and r.box_m[4] > 0
     assert 300 <= r.spheres <= 2000
+    # the box is bulk: the profile inside it is flat within the scatter of a small sample
+    z = np.asarray(r.profile_z_m)
+    inside = np.asarray(r.profile_packing)[(z > r.box_m[4]) & (z < r.box_m[5])]
+    assert len(inside) >= 3 and inside.std() < 0.08
