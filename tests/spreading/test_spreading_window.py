@@ -177,6 +177,12 @@ def test_cli_combines_tables_side_by_side(tmp_path, capsys):
     assert "peek: optimal thickness 0.11 mm" in out and "peek-cf30: optimal thickness 0.11 mm" in out
     data = json.loads((tmp_path / "w" / "spreading_window.json").read_text())
     assert data["windows"]["peek"]["criteria"]["density_tolerance_fraction"] == 0.10
+    # the trends come with it: blends against PEEK (identical tables here: no difference resolved)
+    trends = json.loads((tmp_path / "w" / "trends.json").read_text())
+    sens = next(t for t in trends["trends"] if t["name"] == "speed_sensitivity_vs_reference")
+    assert sens["material"] == "peek-cf30" and sens["fit"]["slope"] == pytest.approx(0.0, abs=1e-9)
+    assert not sens["fit"]["resolved"]
+    assert "peek: density_vs_thickness: slope" in out and (tmp_path / "w" / "spreading_trends.png").is_file()
     crit.write_text("density_tolerance_fraction = 2.0\n")
     assert main(["spreading-window", *paths, "--criteria", str(crit), "--out", str(tmp_path / "w2")]) == 2
     assert not (tmp_path / "w2" / "spreading_window.json").exists()

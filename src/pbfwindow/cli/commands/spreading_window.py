@@ -5,7 +5,7 @@ from __future__ import annotations
 from ...io import read_json, read_toml
 from ...materials import load_material
 from ...spreading.window import SpreadingWindow, read_spreading_table
-from ._common import print_files, print_spreading_window
+from ._common import print_files, print_spreading_window, print_trends
 
 NAME = "spreading-window"
 HELP = ("derive the spreading window and optimal thickness from spreading.csv tables (e.g. PEEK and "
@@ -32,7 +32,14 @@ def run(args) -> int:
     from ...spreading.plots import write_window_report   # matplotlib: imported when the plots are drawn
     files = write_window_report(rows, args.out, criteria, speed_m_s=args.speed_m_s, material_models=models)
     data = read_json(files["json"])
-    for m, w in (data.get("windows") or {data["material"]: data}).items():
-        print_spreading_window(SpreadingWindow.model_validate(w), m)
+    windows = {m: SpreadingWindow.model_validate(w) for m, w in (data.get("windows") or {data["material"]: data}).items()}
+    for m, w in windows.items():
+        print_spreading_window(w, m)
+    # the METHOD 2.3 trends with intervals (blends against PEEK when both are given) and
+    # the optimal thickness over bootstrap resamples of the seeds
+    from ...spreading.trend_plots import write_trend_report
+    rep, tfiles = write_trend_report(rows, windows, args.out, material_models=models)
+    files.update(tfiles)
+    print_trends(rep.model_dump())
     print_files(files)
     return 0
