@@ -60,8 +60,10 @@ from .dem.factory import deposit
 from .dem.spread import _coarse_grain_scale, _species_psds, make_powder
 from .layer.geometry import height_map, region_masses
 
-#: guess of the poured solid fraction, to size the powder mass for the fill height
-PACKING_GUESS = 0.35
+#: solid fraction the powder mass is sized with for the fill height: the dense end of what
+#: a pour gives (a pour from 25 mm packs the cohesive PEEK spheres at ~0.55, the impact
+#: energy being ~500x the JKR adhesion work), so that the bed reaches the fill height
+PACKING_GUESS = 0.55
 #: mean overburden of a 100 mL ISO 60 cup (about 40 mm deep, filled at ~0.35 g/cm3): rho g H / 2
 ISO60_CUP_DEPTH_M = 0.040
 
@@ -70,10 +72,10 @@ class BulkDensitySettings(BaseModel):
     """Every input of one simulated poured bulk-density test (SI units)."""
 
     model_config = ConfigDict(extra="forbid")
-    # cup size in D50 of the (first) sphere species: 0.61 x 0.35 x 0.51 mm for PEEK, ~2000 spheres
-    cup_length_d50: float = Field(13.0, gt=0, description="x distance between the two cup walls, in D50")
-    cup_width_d50: float = Field(7.5, gt=0, description="y period of the cup, in D50")
-    fill_height_d50: float = Field(11.0, gt=0, description="poured height the powder mass is sized for, in D50")
+    # cup size in D50 of the (first) sphere species: 0.51 x 0.30 x 0.47 mm for PEEK, ~2200 spheres
+    cup_length_d50: float = Field(11.0, gt=0, description="x distance between the two cup walls, in D50")
+    cup_width_d50: float = Field(6.5, gt=0, description="y period of the cup, in D50")
+    fill_height_d50: float = Field(10.0, gt=0, description="poured height the powder mass is sized for, in D50")
     drop_height_m: float = Field(0.025, ge=0, description="free fall from the funnel outlet (ISO 60: 20-30 mm)")
     rain_stretch: float = Field(4.0, ge=1.0, le=20.0, description="vertical stretch of the deposited column")
     wall_sphere_radius_m: Optional[float] = Field(None, gt=0, description="cup wall lattice sphere radius "
@@ -291,7 +293,9 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
                 bar.set_postfix_str(f"median speed {v_med:.2e} m/s, packing {phi_prev:.4f}", refresh=False)
                 bar.refresh()
             if eng.steps >= n_min:
-                phi = strike_off()[2]
+                box, _, phi, surf = strike_off()
+                if box is None:       # the bed only compacts from here: no box will fit
+                    break
                 settled = bool(abs(phi - phi_prev) < st.packing_tolerance and v_med < st.settle_speed_m_s)
                 phi_prev = phi
                 if settled:

@@ -32,7 +32,7 @@ def plot_trends(rows: list[dict], trends: list[Trend], path) -> str:
     95 % intervals over seeds (error bars), the least-squares line and its slope interval."""
     mats = sorted({r["material"] for r in rows})
     by = {(t.material, t.name): t for t in trends}
-    fig = Figure(figsize=(4.3 * len(TRENDS), 3.4 * len(mats)))
+    fig = Figure(figsize=(4.3 * len(TRENDS), 3.6 * len(mats)), layout="constrained")
     axes = fig.subplots(len(mats), len(TRENDS), squeeze=False)
     for i, m in enumerate(mats):
         for j, (name, x, y, _) in enumerate(TRENDS):
@@ -61,7 +61,7 @@ def plot_trends(rows: list[dict], trends: list[Trend], path) -> str:
 
 def plot_bootstrap(optimal: list[OptimalThicknessUncertainty], path) -> str:
     """Share of bootstrap resamples over seeds choosing each optimal thickness, per material."""
-    fig = Figure(figsize=(4.5 * max(1, len(optimal)), 3.4))
+    fig = Figure(figsize=(4.5 * max(1, len(optimal)), 3.4), layout="constrained")
     axes = fig.subplots(1, max(1, len(optimal)), squeeze=False)[0]
     for ax, o in zip(axes, optimal):
         keys = sorted(o.shares, key=lambda k: (k == "none", float(k) if k != "none" else 0.0))
