@@ -45,13 +45,13 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Optional
+from typing import Literal, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from tqdm import tqdm
 
-from ..errors import InputError
+from ..errors import InputError, from_validation
 from ..materials import load_material
 from ..stats import mean_halfwidth95
 from .dem import SpreadCase, load_dem, pair_table, rayleigh_time_step
@@ -96,7 +96,17 @@ class BulkDensitySettings(BaseModel):
     shear_modulus_Pa: Optional[float] = Field(None, gt=0)
     fibre_coarse_grain: float = Field(1.0, ge=1.0, le=10.0)
     time_step_safety: float = Field(0.2, gt=0, le=1.0)
-    rolling_model: str = "constant"
+    rolling_model: Literal["constant", "epsd"] = "constant"
+
+    @classmethod
+    def build(cls, settings=None) -> "BulkDensitySettings":
+        """From None / a dict / a model; bad values -> InputError (field, value, allowed)."""
+        if isinstance(settings, cls):
+            return settings
+        try:
+            return cls(**dict(settings or {}))
+        except ValidationError as exc:
+            raise from_validation(exc, "bulk density ") from None
 
 
 class BulkDensityResult(BaseModel):
@@ -190,7 +200,7 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
                            progress: bool = False) -> BulkDensityResult:
     """Pour the material's DEM powder into a cup, settle, strike off, measure (module doc)."""
     t_wall = time.perf_counter()
-    st = settings if isinstance(settings, BulkDensitySettings) else BulkDensitySettings(**(settings or {}))
+    st = BulkDensitySettings.build(settings)
     mat = load_material(material)
     dem = load_dem(material, st.shear_modulus_Pa)
     par = pair_table(dem, _coarse_grain_scale(dem, st.fibre_coarse_grain))

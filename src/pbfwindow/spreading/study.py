@@ -353,7 +353,7 @@ def study_bulk_density(material: str, root, bulk_density_kg_m3, case: dict | Non
             st.setdefault(k, c[k])
     if any(sp.get("shape") == "fibre" for sp in (mat.dem or {}).get("species", [])):
         st.setdefault("fibre_coarse_grain", c.get("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN))
-    st = BulkDensitySettings(**st)
+    st = BulkDensitySettings.build(st)
     path = bulk_density_path(root, mat.key)
     if path.is_file():
         try:
