@@ -296,12 +296,12 @@ def run_until_precise(make_tasks, tasks: list[dict], root, *, seeds: int, target
     counts[point] of them.  Finished runs come from the point store, so a round only runs
     the new seeds.  Returns (rows, failed, reused, seeds per point)."""
     counts = {_point_key(t["case"]): seeds for t in tasks}
-    reused = 0
+    reused = None                      # runs the first round found in the store
     while True:
         todo = [t for t in tasks if t["case"]["seed"] < counts[_point_key(t["case"])]]
         out = run_points(spread_and_analyze, todo, inside(root, "points"), scheduler=scheduler,
                          workers=workers, progress=progress, desc=desc)
-        reused = out.reused if reused == 0 else reused
+        reused = out.reused if reused is None else reused
         rows = [current_row(r) for r in out.results if r is not None]
         failed = [{"case": t["case"], "error": e} for t, e in out.failed]
         if target_halfwidth_g_cm3 is None:
