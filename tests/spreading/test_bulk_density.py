@@ -93,7 +93,7 @@ def test_a_small_real_pour_packs_in_the_physical_range():
     (0.64) and denser than the loosest cohesive packings (~0.35 at this Bond number)."""
     # a small cup, a shorter rain, and G = 1e7 Pa (as the angle-of-repose test) for a ~3x
     # larger time step: minutes, not tens of minutes
-    st = BulkDensitySettings(cup_length_d50=9.0, cup_width_d50=5.0, fill_height_d50=10.0, rain_stretch=2.5,
+    st = BulkDensitySettings(cup_length_d50=9.0, cup_width_d50=5.0, fill_height_d50=10.0, rain_solid_fraction=0.2,
                              shear_modulus_Pa=1e7, max_time_s=8e-3)
     r = simulated_bulk_density("peek", seed=1, settings=st)
     assert r.settled and r.particles_lost == 0
@@ -105,3 +105,25 @@ def test_a_small_real_pour_packs_in_the_physical_range():
     z = np.asarray(r.profile_z_m)
     inside = np.asarray(r.profile_packing)[(z > r.box_m[4]) & (z < r.box_m[5])]
     assert len(inside) >= 3 and inside.std() < 0.08
+
+
+def test_the_rain_is_overlap_free_and_clear_of_the_walls():
+    from pbfwindow.spreading.bulk_density import rain_positions
+    from pbfwindow.spreading.dem.factory import fibre_chain
+    rng = np.random.default_rng(0)
+    r = rng.uniform(5e-6, 40e-6, 600)
+    bodies = [(np.zeros((1, 3)), np.array([x])) for x in r]
+    fib = fibre_chain(60e-6, 7e-6)
+    bodies += [(fib, np.full(len(fib), 3.5e-6))] * 50
+    L, W, H = 0.5e-3, 0.3e-3, 2e-3
+    pos = rain_positions(bodies, L, W, H, rng)
+    rad = np.concatenate([b[1] for b in bodies])
+    owner = np.concatenate([np.full(len(b[1]), k) for k, b in enumerate(bodies)])
+    assert np.all(pos[:, 0] - rad >= 0) and np.all(pos[:, 0] + rad <= L)
+    assert np.all(pos[:, 2] - rad >= 0) and np.all(pos[:, 2] + rad <= H)
+    assert np.all((pos[:, 1] >= 0) & (pos[:, 1] < W))
+    d = pos[:, None, :] - pos[None, :, :]
+    d[..., 1] -= W * np.round(d[..., 1] / W)
+    gap = np.linalg.norm(d, axis=2) - (rad[:, None] + rad[None, :])
+    other = owner[:, None] != owner[None, :]
+    assert gap[other].min() >= -1e-12

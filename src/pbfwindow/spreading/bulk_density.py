@@ -11,12 +11,12 @@ and measured:
   lattice holes are closed, the surface undulates by 0.29 r_w) that interact with the
   powder through the METHOD's *wall* parameters (glass: no adhesion, mu = 0.1429), as
   the substrate does.  The engine has no plane side walls, hence the lattice.
-* **Pour.** The powder is first placed overlap-free by the factory's sequential
-  deposition in the cup, then that column is stretched vertically by `rain_stretch`
-  (distances only grow: still overlap-free) into a sparse rain (solid fraction about
-  0.3 / stretch) and every body is given the downward speed sqrt(2 g h) of a fall from
-  the funnel outlet (ISO 60: 20-30 mm above the cup; `drop_height_m`).  Each particle
-  reaches the growing bed at about that speed, one after the other, as in a pour.
+* **Pour.** The bodies are scattered overlap-free, in random order, over a column above
+  the cup bottom at solid fraction `rain_solid_fraction` (a sparse rain, each body
+  clear of the walls), and every body is given the downward speed sqrt(2 g h) of a
+  fall from the funnel outlet (ISO 60: 20-30 mm above the cup; `drop_height_m`).  All
+  fall together, so each reaches the growing bed at about that speed, one after the
+  other, as in a pour.
 * **Settle.** Gravity and cohesion act, at least `min_settle_time_s` after the last body
   landed, until the packing in the measuring box changes by less than
   `packing_tolerance` between two checks `check_interval_s` apart and the median body
@@ -49,6 +49,7 @@ from typing import Literal, Optional
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from ..errors import InputError, from_validation
@@ -56,7 +57,6 @@ from ..materials import load_material
 from ..stats import mean_halfwidth95
 from .dem import SpreadCase, load_dem, pair_table, rayleigh_time_step
 from .dem.engine import GRAVITY, Dem, Walls
-from .dem.factory import deposit
 from .dem.spread import _coarse_grain_scale, _species_psds, make_powder
 from .layer.geometry import height_map, region_masses
 
@@ -77,7 +77,7 @@ class BulkDensitySettings(BaseModel):
     cup_width_d50: float = Field(6.5, gt=0, description="y period of the cup, in D50")
     fill_height_d50: float = Field(10.0, gt=0, description="poured height the powder mass is sized for, in D50")
     drop_height_m: float = Field(0.025, ge=0, description="free fall from the funnel outlet (ISO 60: 20-30 mm)")
-    rain_stretch: float = Field(4.0, ge=1.0, le=20.0, description="vertical stretch of the deposited column")
+    rain_solid_fraction: float = Field(0.12, gt=0.0, le=0.3, description="solid fraction of the rain column")
     wall_sphere_radius_m: Optional[float] = Field(None, gt=0, description="cup wall lattice sphere radius "
                                                                           "(None: D50 / 2)")
     wall_margin_d90: float = Field(1.5, ge=0, description="measuring box distance from each wall, in D90")
@@ -180,6 +180,51 @@ def _wall_lattice(x_face: float, side: int, r: float, width: float, height: floa
     return np.column_stack([x, yy.ravel(), zz.ravel()])
 
 
+def rain_positions(bodies, length_m: float, width_m: float, height_m: float, rng: np.random.Generator,
+                   max_rounds: int = 500) -> np.ndarray:
+    """Sphere positions of bodies (offsets, radii) scattered overlap-free over a column.
+
+    Each body gets a random orientation about z and a centre uniform in
+    [R_b, length - R_b] x [0, width) (periodic) x [R_b, height - R_b], R_b its bounding
+    radius, so it clears the cup walls; overlapping bodies (by bounding spheres) are
+    drawn again until none overlaps.  Returns (sum n, 3), y wrapped into [0, width)."""
+    nb = len(bodies)
+    ang = rng.uniform(0, 2 * np.pi, nb)
+    offs, Rb = [], np.empty(nb)
+    for k, ((o, r), a) in enumerate(zip(bodies, ang)):
+        c, s_ = math.cos(a), math.sin(a)
+        o = np.asarray(o, float)
+        o = np.column_stack([c * o[:, 0] - s_ * o[:, 1], s_ * o[:, 0] + c * o[:, 1], o[:, 2]])
+        offs.append(o)
+        Rb[k] = float(np.max(np.linalg.norm(o, axis=1) + np.asarray(r, float)))
+    if np.any(2 * Rb >= length_m) or np.any(2 * Rb >= height_m):
+        raise InputError("cup", (length_m, height_m), "is smaller than a body; make it larger")
+
+    def draw(idx):
+        cen[idx, 0] = rng.uniform(Rb[idx], length_m - Rb[idx])
+        cen[idx, 1] = rng.uniform(0.0, width_m, len(idx))
+        cen[idx, 2] = rng.uniform(Rb[idx], height_m - Rb[idx])
+
+    cen = np.empty((nb, 3))
+    draw(np.arange(nb))
+    big = 10.0 * (length_m + height_m)
+    for _ in range(max_rounds):
+        tree = cKDTree(cen, boxsize=[big, width_m, big])
+        pairs = tree.query_pairs(2.0 * float(Rb.max()), output_type="ndarray")
+        if len(pairs):
+            d = cen[pairs[:, 0]] - cen[pairs[:, 1]]
+            d[:, 1] -= width_m * np.round(d[:, 1] / width_m)
+            pairs = pairs[np.linalg.norm(d, axis=1) < (Rb[pairs[:, 0]] + Rb[pairs[:, 1]]) * (1 + 1e-6)]
+        if not len(pairs):
+            break
+        draw(np.unique(pairs[:, 1]))
+    else:
+        raise InputError("rain_solid_fraction", None, "the rain is too dense to place the bodies apart")
+    pos = np.concatenate([cen[k] + o for k, o in enumerate(offs)])
+    pos[:, 1] -= width_m * np.floor(pos[:, 1] / width_m)
+    return pos
+
+
 def _par_with_cup_wall(par: np.ndarray) -> tuple[np.ndarray, int]:
     """The pair table with one more species, the cup wall, that interacts like the wall.
 
@@ -216,17 +261,13 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
     rng = np.random.default_rng(seed)
     bodies = make_powder(case, dem, rng)
     rw = st.wall_sphere_radius_m or 0.5 * d50
-    # --- cup walls and the deposited column, stretched into a rain ---
+    # --- cup walls and the rain above the cup ---
     wall_h = 2.5 * H           # the rain falls straight down: the walls need only hold the bed
     wpos = np.concatenate([_wall_lattice(0.0, +1, rw, W, wall_h), _wall_lattice(L, -1, rw, W, wall_h)])
     wrad = np.full(len(wpos), rw)
-    ppos = deposit([(b[0], b[1]) for b in bodies], (0.0, L), W, rng, existing_pos=wpos,
-                   existing_rad=wrad, candidates=4)
-    if not np.isfinite(ppos[:, 0]).all():
-        raise InputError("cup_length_d50", st.cup_length_d50, "some bodies found no place in the cup; make it larger")
+    solid = sum(b[3] * len(b[1]) * 4 / 3 * math.pi * b[1][0] ** 3 / dem.species[b[2]].density_kg_m3 for b in bodies)
+    ppos = rain_positions([(b[0], b[1]) for b in bodies], L, W, solid / (st.rain_solid_fraction * L * W), rng)
     rad = np.concatenate([b[1] for b in bodies])
-    zmin = float((ppos[:, 2] - rad).min())
-    ppos[:, 2] = zmin + rad.min() + st.rain_stretch * (ppos[:, 2] - zmin)   # overlap-free: gaps only grow
     rho = np.concatenate([np.full(len(b[1]), b[3]) for b in bodies])
     spec = np.concatenate([np.full(len(b[1]), b[2]) for b in bodies])
     cid, c = [], 0
