@@ -186,8 +186,8 @@ def rain_positions(bodies, length_m: float, width_m: float, height_m: float, rng
 
     Each body gets a random orientation about z and a centre uniform in
     [R_b, length - R_b] x [0, width) (periodic) x [R_b, height - R_b], R_b its bounding
-    radius, so it clears the cup walls; overlapping bodies (by bounding spheres) are
-    drawn again until none overlaps.  Returns (sum n, 3), y wrapped into [0, width)."""
+    radius, so it clears the cup walls; of two overlapping bodies (by bounding spheres)
+    the smaller is drawn again, until none overlaps.  Returns (sum n, 3), y wrapped into [0, width)."""
     nb = len(bodies)
     ang = rng.uniform(0, 2 * np.pi, nb)
     offs, Rb = [], np.empty(nb)
@@ -217,7 +217,9 @@ def rain_positions(bodies, length_m: float, width_m: float, height_m: float, rng
             pairs = pairs[np.linalg.norm(d, axis=1) < (Rb[pairs[:, 0]] + Rb[pairs[:, 1]]) * (1 + 1e-6)]
         if not len(pairs):
             break
-        draw(np.unique(pairs[:, 1]))
+        # the smaller body of each pair moves: a small one finds a gap, a big one hardly
+        small = np.where(Rb[pairs[:, 0]] < Rb[pairs[:, 1]], pairs[:, 0], pairs[:, 1])
+        draw(np.unique(small))
     else:
         raise InputError("rain_solid_fraction", None, "the rain is too dense to place the bodies apart")
     pos = np.concatenate([cen[k] + o for k, o in enumerate(offs)])
