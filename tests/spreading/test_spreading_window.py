@@ -186,3 +186,21 @@ def test_cli_combines_tables_side_by_side(tmp_path, capsys):
     crit.write_text("density_tolerance_fraction = 2.0\n")
     assert main(["spreading-window", *paths, "--criteria", str(crit), "--out", str(tmp_path / "w2")]) == 2
     assert not (tmp_path / "w2" / "spreading_window.json").exists()
+
+
+def test_criteria_relative_to_the_simulated_bulk_density():
+    """density_reference = bulk_dem and min_relative_density compare with rho_bulk,DEM."""
+    rows = [dict(r, relative_density=r["density_mean_g_cm3"] / 0.40) for r in table()]
+    loose = {"sq_max_fraction_of_thickness": None, "max_bare_patch_fraction": None, "sd_tolerance_fraction": 100.0}
+    # rho_bulk,DEM = 0.40: >= 1.05 x 0.40 = 0.42 at u = 0.2 first holds at t = 0.12 (0.4365; 0.11: 0.4132)
+    w = spreading_window(rows, {**loose, "min_relative_density": 1.05, "density_tolerance_fraction": 0.99,
+                                "bulk_density_g_cm3": 0.40}, speed_m_s=0.2)
+    assert w.optimal_thickness_mm == pytest.approx(0.12)
+    assert w.relative_density == pytest.approx(rho(0.2, 0.12) / 0.40, rel=1e-9)
+    p = next(p for p in w.points if p["speed_m_s"] == 0.2 and p["layer_thickness_mm"] == 0.12)
+    assert p["density_min_g_cm3"] == pytest.approx(0.42)
+    # the reference itself: >= 0.95 x 0.44 = 0.418: again t = 0.12
+    w = spreading_window(rows, {**loose, "density_reference": "bulk_dem", "bulk_density_g_cm3": 0.44}, speed_m_s=0.2)
+    assert w.optimal_thickness_mm == pytest.approx(0.12)
+    with pytest.raises(InputError, match="bulk_density_g_cm3"):
+        spreading_window(rows, {"density_reference": "bulk_dem"})

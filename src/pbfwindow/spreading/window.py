@@ -143,6 +143,7 @@ class SpreadingWindow(Record):
     speed_m_s: Optional[float] = None                # the speed the optimal thickness was chosen at
     packing_fraction: Optional[float] = None         # of the optimal layer (mean over seeds)
     density_mean_g_cm3: Optional[float] = None
+    relative_density: Optional[float] = None         # of the optimal layer: density / rho_bulk,DEM (if known)
     reason: Optional[str] = None                     # why there is no optimal thickness
     points: list[dict[str, Any]] = []
 
@@ -329,8 +330,9 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
         best = ok[0]
         t_opt = best["layer_thickness_mm"]
         pf, rho = best["packing_fraction_mean"], best["density_mean_g_cm3_mean"]
+        rel = best.get("relative_density_mean")
     else:
-        t_opt = pf = rho = None
+        t_opt = pf = rho = rel = None
         fails = []
         for p in per_speed[u_opt]:
             bad = [k for k, v in p["checks"].items() if not v]
@@ -339,5 +341,6 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
         reason = (f"no tested point passes the criteria {where}: " + "; ".join(fails)
                   + f" ({describe_criteria(crit)})")
     return SpreadingWindow(material=material, criteria=crit, acceptable=acceptable, optimal_thickness_mm=t_opt,
-                           speed_m_s=u_opt, packing_fraction=pf, density_mean_g_cm3=rho, reason=reason,
+                           speed_m_s=u_opt, packing_fraction=pf, density_mean_g_cm3=rho, relative_density=rel,
+                           reason=reason,
                            points=pts)

@@ -85,8 +85,9 @@ def print_spreading_window(window: SpreadingWindow, label: str | None = None):
     head = f"{label}: " if label else ""
     w = window
     if w.optimal_thickness_mm is not None:
+        rel = "" if w.relative_density is None else f" ({w.relative_density:.3f} x rho_bulk,DEM)"
         print(f"{head}optimal thickness {w.optimal_thickness_mm:g} mm at {w.speed_m_s:g} m/s, "
-              f"packing fraction {w.packing_fraction:.3f}, density {w.density_mean_g_cm3:.3f} g/cm3")
+              f"packing fraction {w.packing_fraction:.3f}, density {w.density_mean_g_cm3:.3f} g/cm3{rel}")
     else:
         print(f"{head}no acceptable layer: {w.reason}")
 
