@@ -20,3 +20,26 @@ def test_seeds_are_added_until_the_target_or_the_cap(tmp_path, coarse_material, 
                                 max_seeds=4, **kw)
     assert loose.seeds_per_point == {"u0.4_t0.15": 2} and len(loose.rows) == 2
     assert loose.reused == 2
+
+
+def test_bulk_density_is_simulated_once_per_material_and_cached(tmp_path, monkeypatch, fake_bulk_density):
+    import pbfwindow.spreading.study as study
+    calls = []
+
+    def counting(material, seed, settings=None, progress=False):
+        calls.append(settings)
+        return fake_bulk_density(material, seed, settings)
+
+    monkeypatch.setattr(study, "simulated_bulk_density", counting)
+    case = {"shear_modulus_Pa": 5e7, "particles": 10}
+    a = study.study_bulk_density("peek", tmp_path, "simulate", case, None, False)
+    b = study.study_bulk_density("peek", tmp_path, "simulate", case, None, False)
+    assert len(calls) == 1 and a == b and (tmp_path / "bulk_density_peek.json").is_file()
+    assert calls[0].shear_modulus_Pa == 5e7          # the study's particle model
+    study.study_bulk_density("peek", tmp_path, "simulate", case, {"drop_height_m": 0.01}, False)
+    assert len(calls) == 2                           # other settings: measured again
+    # blends get the study's fibre coarse-graining
+    study.study_bulk_density("peek-cf30", tmp_path, "simulate", {}, None, False)
+    assert calls[-1].fibre_coarse_grain == study.STUDY_FIBRE_COARSE_GRAIN
+    assert study.study_bulk_density("peek", tmp_path, 700.0, case, None, False) is None
+    assert study.with_relative_density([{"density_mean_g_cm3": 0.35}], 700.0)[0]["relative_density"] == 0.5
