@@ -15,9 +15,10 @@ def test_seeds_are_added_until_the_target_or_the_cap(tmp_path, coarse_material, 
     assert capped.seeds_per_point == {"u0.4_t0.15": 4}
     assert sorted(r["seed"] for r in capped.rows) == [0, 1, 2, 3]
     assert len({r["density_mean_g_cm3"] for r in capped.rows}) == 4
-    # a loose target is met by the first seeds: nothing is added
+    # a loose target is met by the first seeds: nothing is added (another case in the same
+    # folder: --overwrite; the point store stays, so the first two seeds are reused)
     loose = run_spreading_study(coarse_material, out_dir=tmp_path / "a", target_halfwidth_g_cm3=10.0,
-                                max_seeds=4, **kw)
+                                max_seeds=4, overwrite=True, **kw)
     assert loose.seeds_per_point == {"u0.4_t0.15": 2} and len(loose.rows) == 2
     assert loose.reused == 2
 

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from ...io import read_toml
+from ...schema import arg_int, arg_number
 from ...spreading.study import run_spreading_study
 from ...errors import InputError
-from ._common import print_bulk_density, print_files, print_spreading_window, print_trends
+from ._common import WORKERS_MAX, print_bulk_density, print_files, print_spreading_window, print_trends, scheduler_arg
 
 NAME = "spreading-study"
 HELP = "run the spreading design (METHOD 2.2) and derive the spreading window and optimal thickness"
@@ -16,23 +17,27 @@ def add_arguments(p):
     p.add_argument("--material", default="peek", help="peek, peek-cf30, peek-cf50 or a TOML file")
     p.add_argument("--design", default="both", choices=["speed", "thickness", "both", "grid"],
                    help="speed study at t = 0.12 mm, thickness study at u = 0.2 m/s, both, or the full grid")
-    p.add_argument("--seeds", type=int, default=3, help="seeds per point (default 3)")
-    p.add_argument("--speeds-m-s", type=float, nargs="+", help="override the speeds")
-    p.add_argument("--thicknesses-mm", type=float, nargs="+", help="override the thicknesses")
+    p.add_argument("--seeds", type=arg_int(ge=1, le=100), default=3, help="seeds per point (default 3)")
+    p.add_argument("--speeds-m-s", type=arg_number(gt=0), nargs="+", help="override the speeds")
+    p.add_argument("--thicknesses-mm", type=arg_number(gt=0), nargs="+", help="override the thicknesses")
     p.add_argument("--case", metavar="FILE.toml", help="spreading case defaults (bed, particles, ...)")
-    p.add_argument("--particles", type=int, help="pile particles per run")
-    p.add_argument("--bed-length-mm", type=float)
-    p.add_argument("--bed-width-mm", type=float)
-    p.add_argument("--scheduler", default="local",
+    p.add_argument("--particles", type=arg_int(ge=1, le=5_000_000), help="pile particles per run")
+    p.add_argument("--bed-length-mm", type=arg_number(gt=0))
+    p.add_argument("--bed-width-mm", type=arg_number(gt=0))
+    p.add_argument("--scheduler", default="local", type=scheduler_arg,
                    help="'local' (a Dask LocalCluster, default), 'none' (in this process) or an address")
-    p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: cores)")
+    p.add_argument("--workers", type=arg_int(ge=1, le=WORKERS_MAX), default=None,
+                   help="LocalCluster workers (default: cores)")
     p.add_argument("--bulk-density", default="simulate", metavar="simulate|off|KG_M3",
                    help="rho_bulk,DEM for the relative densities: simulate it (default, cached in --out), "
                         "'off', or a value in kg/m3")
-    p.add_argument("--target-halfwidth-g-cm3", type=float, default=None,
+    p.add_argument("--target-halfwidth-g-cm3", type=arg_number(gt=0), default=None,
                    help="add seeds to a point until the 95 %% half-width of its mean density is <= this")
-    p.add_argument("--max-seeds", type=int, default=12, help="cap of seeds per point with --target-halfwidth-g-cm3")
+    p.add_argument("--max-seeds", type=arg_int(ge=2, le=100), default=12,
+                   help="cap of seeds per point with --target-halfwidth-g-cm3")
     p.add_argument("--out", default="spreading-out", metavar="DIR")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the results of another case in --out (default: refuse them)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -65,7 +70,7 @@ def run(args) -> int:
     res = run_spreading_study(args.material, design=args.design, seeds=args.seeds, speeds_m_s=args.speeds_m_s,
                               thicknesses_mm=args.thicknesses_mm, case=case_overrides(args), out_dir=args.out,
                               scheduler=sched, workers=args.workers, progress=not args.quiet,
-                              bulk_density_kg_m3=bulk_density_arg(args.bulk_density),
+                              overwrite=args.overwrite, bulk_density_kg_m3=bulk_density_arg(args.bulk_density),
                               target_halfwidth_g_cm3=args.target_halfwidth_g_cm3, max_seeds=args.max_seeds)
     print(f"{len(res.rows)} runs in {res.wall_s:.0f} s ({res.reused} reused, {len(res.failed)} failed)")
     if res.bulk_density is not None:

@@ -8,12 +8,14 @@ state.  Everything stays in numpy arrays; nothing loops per particle in Python.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 from ...errors import InputError
+from ...periodic import minimum_image, wrap
 from . import kernels as K
 from .contact import HIST
 
@@ -31,6 +33,9 @@ class Walls:
     roller_radius_m: float = 2.5e-3
     speed_m_s: float = 0.0         # axis translation along +x
     omega_rad_s: float = 0.0       # angular velocity vector = (0, -omega, 0)
+
+
+BASE, FROZEN = 1, 2     # bfixed values: held base particle, body frozen at rest (wakes)
 
 
 class BlowUpError(InputError):
@@ -69,14 +74,6 @@ def _quat_from_x_axis(axis):
     v = np.cross(ex, axis)
     q = np.array([1.0 + c, v[0], v[1], v[2]])
     return q / np.linalg.norm(q)
-
-
-def _qrot_np(q, v):
-    w, x, y, z = q
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    return v @ R.T
 
 
 class Dem:
@@ -143,24 +140,24 @@ class Dem:
         for b in np.flatnonzero(~single):   # clumps: a few per hundred spheres
             sl = slice(bs[b], bs[b + 1])
             p = self.sx[sl].copy()
-            p[:, 1] = p[0, 1] + (p[:, 1] - p[0, 1]) - width_m * np.round((p[:, 1] - p[0, 1]) / width_m)
+            p[:, 1] = p[0, 1] + minimum_image(p[:, 1] - p[0, 1], width_m)
             com, Ip, axis, _ = _chain_properties(p, self.srad[sl], self.bm[b])
             q = _quat_from_x_axis(axis)
             self.bx[b] = com
             self.bq[b] = q
             self.bIp[b] = Ip
-            self.soff[sl] = _qrot_np(q * np.array([1, -1, -1, -1]), p - com)
+            self.soff[sl] = rotate(q * np.array([1, -1, -1, -1]), p - com)
             self.bv[b] = np.average(vs[sl], axis=0, weights=smass[sl])
             self.bfixed[b] = int(fs[sl].any())
-        self.bx[:, 1] -= width_m * np.floor(self.bx[:, 1] / width_m)
+        self.bx[:, 1] = wrap(self.bx[:, 1], width_m)
         self.bf = np.zeros((nb, 3))
         self.bt = np.zeros((nb, 3))
         self.sv = np.zeros((n, 3))
         self.sw = np.zeros((n, 3))
+        self.svh = np.zeros((n, 3))
+        self.swh = np.zeros((n, 3))
         self.sarm = np.zeros((n, 3))
-        self.sinvm = np.where(self.bfixed[self.sbody] != 0, 0.0, 1.0 / self.bm[self.sbody])
-        self.sinvI = np.where(self.bfixed[self.sbody] != 0, 0.0,
-                              1.0 / (0.4 * smass * self.srad**2))
+        self._set_inverse_mass()
         self.sf = np.zeros((n, 3))
         self.st = np.zeros((n, 3))
         self.whist = np.zeros((n, 2, HIST))
@@ -198,7 +195,7 @@ class Dem:
         return len(self.bm)
 
     def _place_spheres(self):
-        arm = _qrot_np_many(self.bq[self.sbody], self.soff)
+        arm = rotate(self.bq[self.sbody], self.soff)
         self.sarm[:] = arm
         self.sx[:] = self.bx[self.sbody] + arm
 
@@ -218,7 +215,7 @@ class Dem:
         i = np.repeat(np.arange(self.n_spheres), np.diff(self.nstart))
         j = self.nj
         d = self.sx[i] - self.sx[j]
-        d[:, 1] -= self.width * np.round(d[:, 1] / self.width)
+        d[:, 1] = minimum_image(d[:, 1], self.width)
         ov = self.srad[i] + self.srad[j] - np.linalg.norm(d, axis=1)
         return ov / np.minimum(self.srad[i], self.srad[j])
 
@@ -268,10 +265,58 @@ class Dem:
                     # L = R I R^T omega
                     q = self.bq[b]
                     qc = q * np.array([1, -1, -1, -1])
-                    wb = _qrot_np(qc, om[b])
-                    self.bL[b] = _qrot_np(q, wb * self.bIp[b])
+                    wb = rotate(qc, om[b])
+                    self.bL[b] = rotate(q, wb * self.bIp[b])
                 else:
                     self.bL[b] = om[b] * self.bIp[b, 0]
+
+    # ------------------------------------------------------------------ freezing
+    def body_speed(self) -> np.ndarray:
+        """Largest sphere-centre speed of each body (spin of a sphere about its own
+        centre moves nothing, so it does not count)."""
+        v = self.bv[self.sbody] + np.cross(self.body_omega()[self.sbody], self.sarm)
+        return np.maximum.reduceat(np.sqrt((v * v).sum(axis=1)), self.bs[:-1]) \
+            if self.n_spheres else np.zeros(0)
+
+    def freeze(self, bodies: np.ndarray) -> int:
+        """Hold the given free bodies like the base: no integration, and their pairs with
+        other held spheres leave the neighbour list.  Returns how many were frozen."""
+        b = np.flatnonzero(np.asarray(bodies, bool) & (self.bfixed == 0) & (self.bactive != 0))
+        if len(b) == 0:
+            return 0
+        self.bfixed[b] = FROZEN
+        self.bv[b] = 0.0
+        self.bL[b] = 0.0
+        self.bf[b] = 0.0
+        self.bt[b] = 0.0
+        self._set_inverse_mass()
+        self.rebuild()
+        return len(b)
+
+    def wake(self, wake_speed_m_s: float) -> int:
+        """Release every frozen body that a free body faster than wake_speed_m_s can
+        touch (a list partner: within r_i + r_j + skin + pull-off)."""
+        if not np.any(self.bfixed == FROZEN) or len(self.nj) == 0:
+            return 0
+        i = np.repeat(np.arange(self.n_spheres), np.diff(self.nstart))
+        bi, bj = self.sbody[i], self.sbody[self.nj]
+        fast = (self.bfixed == 0) & (self.bactive != 0) & (self.body_speed() > wake_speed_m_s)
+        hit = np.zeros(self.n_bodies, bool)
+        hit[bi[fast[bj]]] = True
+        hit[bj[fast[bi]]] = True
+        hit &= self.bfixed == FROZEN
+        if not hit.any():
+            return 0
+        self.bfixed[hit] = 0
+        self._set_inverse_mass()
+        self.rebuild()
+        return int(hit.sum())
+
+    def _set_inverse_mass(self):
+        held = self.bfixed[self.sbody] != 0
+        smass = 4.0 / 3.0 * np.pi * self.srad**3 * self.srho
+        self.sinvm = np.where(held, 0.0, 1.0 / self.bm[self.sbody])
+        self.sinvI = np.where(held, 0.0, 1.0 / (0.4 * smass * self.srad**2))
 
     # ------------------------------------------------------------------ running
     parallel_min_spheres = 1500  # moving spheres; below this, thread start-up costs more than it saves
@@ -290,16 +335,20 @@ class Dem:
         left = steps
         w = self.walls
         while left > 0:
-            done, ov, lost = K.advance(
+            done, ov, lost, stale = K.advance(
                 left, self.dt, self.time_s, self.gravity, self.width, self.skin,
                 self.rolling_model,
-                self.bx, self.bv, self.bL, self.bq, self.bm, self.bIp, self.bf, self.bt,
-                self.bfixed, self.bactive, self.bs, self.bisclump,
-                self.sx, self.sv, self.sw, self.srad, self.sspec, self.sbody, self.soff,
-                self.sarm, self.sinvm, self.sinvI, self.sf, self.st, self.sx0,
-                self.nstart, self.nj, self.hist, self.tstart, self.tslot, self.pf, self.pti,
-                self.ptj, self.whist, self.par, w.substrate, w.roller, w.roller_x0_m,
-                w.roller_z_m, w.roller_radius_m, w.speed_m_s, w.omega_rad_s, self.domain)
+                K.Bodies(self.bx, self.bv, self.bL, self.bq, self.bm, self.bIp, self.bf, self.bt,
+                         self.bfixed, self.bactive, self.bs, self.bisclump),
+                K.Spheres(self.sx, self.sv, self.sw, self.svh, self.swh, self.srad, self.sspec,
+                          self.sbody, self.soff, self.sarm, self.sinvm, self.sinvI, self.sf,
+                          self.st, self.sx0),
+                K.Pairs(self.nstart, self.nj, self.hist, self.tstart, self.tslot, self.pf,
+                        self.pti, self.ptj),
+                K.WallState(self.whist, bool(w.substrate), bool(w.roller), float(w.roller_x0_m),
+                            float(w.roller_z_m), float(w.roller_radius_m), float(w.speed_m_s),
+                            float(w.omega_rad_s)),
+                self.par, self.domain)
             left -= done
             self.steps += done
             self.time_s += done * self.dt
@@ -307,7 +356,7 @@ class Dem:
                 (self.bactive[self.sbody] != 0) & (self.bfixed[self.sbody] == 0)))
             self.lost += lost
             self._guard(ov)
-            if left > 0:
+            if stale:            # whatever the chunk: run(1) repeated must stay safe
                 self.rebuild()
             if callback is not None:
                 callback(self)
@@ -332,19 +381,21 @@ class Dem:
 
     # ------------------------------------------------------------------ restart
     _SAVE = ("order", "sx", "srad", "srho", "sspec", "scid", "sbody", "bs", "bm", "bx", "bv",
-             "bL", "bq", "bIp", "bfixed", "bactive", "bisclump", "soff", "bf", "bt", "sv", "sw",
+             "bL", "bq", "bIp", "bfixed", "bactive", "bisclump", "soff", "bf", "bt", "sv", "sw", "svh", "swh",
              "sarm", "sinvm", "sinvI", "sf", "st", "whist", "par", "nstart", "nj", "hist",
              "tstart", "tslot", "sx0", "domain", "gravity")
 
+    #: the engine's scalars, stored as named 0-d arrays (name -> type)
+    _SCALARS = {"width": float, "dt": float, "time_s": float, "steps": int, "skin": float,
+                "extra": float, "rolling_model": int, "max_speed": float,
+                "max_overlap_ratio": float, "lost": int, "sphere_steps": int, "rebuilds": int}
+
     def state_arrays(self) -> dict:
+        """Everything needed to continue the run bit for bit, as named numpy arrays."""
         d = {k: getattr(self, k) for k in self._SAVE}
-        d.update(scalars=np.array([self.width, self.dt, self.time_s, self.steps, self.skin,
-                                   self.extra, self.rolling_model, self.max_speed,
-                                   self.max_overlap_ratio, self.lost, self.sphere_steps,
-                                   self.rebuilds]))
-        w = self.walls
-        d["walls"] = np.array([w.substrate, w.roller, w.roller_x0_m, w.roller_z_m,
-                               w.roller_radius_m, w.speed_m_s, w.omega_rad_s], float)
+        d.update({k: np.array(getattr(self, k)) for k in self._SCALARS})
+        d.update({f"wall_{f.name}": np.array(getattr(self.walls, f.name))
+                  for f in dataclasses.fields(Walls)})
         return d
 
     @classmethod
@@ -352,15 +403,10 @@ class Dem:
         self = cls.__new__(cls)
         for k in cls._SAVE:
             setattr(self, k, np.array(d[k]))
-        s = d["scalars"]
-        (self.width, self.dt, self.time_s) = float(s[0]), float(s[1]), float(s[2])
-        self.steps = int(s[3])
-        self.skin, self.extra = float(s[4]), float(s[5])
-        self.rolling_model = int(s[6])
-        self.max_speed, self.max_overlap_ratio = float(s[7]), float(s[8])
-        self.lost, self.sphere_steps, self.rebuilds = int(s[9]), int(s[10]), int(s[11])
-        w = d["walls"]
-        self.walls = Walls(bool(w[0]), bool(w[1]), *[float(v) for v in w[2:]])
+        for k, typ in cls._SCALARS.items():
+            setattr(self, k, typ(d[k]))
+        self.walls = Walls(**{f.name: type(f.default)(d[f"wall_{f.name}"])
+                              for f in dataclasses.fields(Walls)})
         m = len(self.nj)
         self.pf = np.zeros((m, 3))
         self.pti = np.zeros((m, 3))
@@ -388,9 +434,10 @@ def _spatial_order(pos, rad, bid):
     return np.lexsort((np.arange(n), rank[inv]))
 
 
-def _qrot_np_many(q, v):
-    """Rotate each row of v by the matching quaternion row of q."""
-    w = q[:, :1]
-    u = q[:, 1:]
+def rotate(q, v):
+    """Rotate v (..., 3) by unit quaternion(s) q (..., 4), scalar first (broadcasting)."""
+    q = np.asarray(q, float)
+    w = q[..., :1]
+    u = q[..., 1:]
     t = 2.0 * np.cross(u, v)
     return v + w * t + np.cross(u, t)

@@ -24,16 +24,19 @@ import numpy as np
 from tqdm import tqdm
 
 from ...errors import InputError
-from ...io import atomic_path, inside, load_npz, out_dir as make_out_dir, save_npz, write_json, write_text
+from ...io import (atomic_path, claim_out_dir, inside, load_npz, read_json, save_npz, write_json,
+                   write_text)
+from ...limits import check as check_bound
 from ...materials import load_material
 from ...particles import ParticleState
 from .case import SpreadCase
-from .engine import Dem, Walls
+from .engine import BASE, FROZEN, Dem, Walls
 from .factory import deposit, fibre_chain, union_volume_chain
 from .params import DemMaterial, load_dem, pair_table, rayleigh_time_step
 from .psd import fit_psd
 
 SOLID_FRACTION_GUESS = 0.33     # packing of the deposited pile, to size its box
+PRIOR_CLUMP_ID0 = 10**9         # clump ids of the previous layers start here
 
 
 @dataclass
@@ -58,6 +61,13 @@ def _species_psds(case: SpreadCase, dem: DemMaterial):
         psd = fit_psd(s.d10_um * 1e-6, s.d50_um * 1e-6, s.d90_um * 1e-6, tuple(case.psd_truncation))
         out.append(psd)
     return out
+
+
+def _body_count(estimate: float, species: str) -> float:
+    """The estimated number of bodies of a species, refused beyond the particles bound."""
+    check_bound("particles", estimate, f"pile of species {species}", f"{estimate:.3g} bodies",
+                "powder_mass_kg / dose_factor / bed size")
+    return estimate
 
 
 def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
@@ -98,7 +108,7 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
         if s.shape == "sphere":
             first = counted and k == sph[0]
             n = case.particles if first else \
-                max(1, int(round(mass_k / (s.density_kg_m3 * psd.mean_volume_m3()))))
+                max(1, int(round(_body_count(mass_k / (s.density_kg_m3 * psd.mean_volume_m3()), s.name))))
             d_s = psd.sample(n, rng)
             for d in d_s:
                 bodies.append((np.zeros((1, 3)), np.array([0.5 * d]), k, s.density_kg_m3))
@@ -106,6 +116,8 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
                 total = float(np.sum(np.pi / 6 * d_s**3)) * s.density_kg_m3 / s.mass_fraction
         else:
             df = s.fibre_diameter_um * 1e-6 * cg
+            length = cg * (6.0 / np.pi * psd.mean_volume_m3()) ** (1.0 / 3.0)   # a typical fibre
+            _body_count(mass_k / (s.density_kg_m3 * 0.25 * np.pi * df**2 * length), s.name)
             got = 0.0
             while got < mass_k:
                 L = float(psd.sample(1, rng)[0]) * cg
@@ -135,6 +147,55 @@ def _pile_length(bulk_volume_m3: float, width: float, radius: float, gap: float,
 
 
 # ----------------------------------------------------------------------------- set-up
+def phase_steps(case: SpreadCase, dt: float) -> tuple[int, int, int]:
+    """(settle, spread, final settle) step counts at time step dt, refused beyond the
+    dem_steps bound (pbfwindow.limits) before anything is allocated for them."""
+    n = (case.settle_time_s / dt, max(1.0, case.travel_m / case.speed_m_s / dt), case.final_settle_time_s / dt)
+    total = sum(n) if not case.max_steps else min(sum(n), case.max_steps)
+    check_bound("dem_steps", total, "time step (s)", dt,
+                f"{case.travel_m:g} m at {case.speed_m_s:g} m/s plus the settling")
+    return int(round(n[0])), max(1, int(round(n[1]))), int(round(n[2]))
+
+
+def _sphere_radii(case: SpreadCase, dem: DemMaterial, psds) -> tuple[float, float]:
+    """(smallest, largest) sphere radius the powder's size distributions allow."""
+    lo, hi = [], []
+    for s, p in zip(dem.species, psds):
+        if s.shape == "fibre":
+            r = 0.5 * s.fibre_diameter_um * 1e-6 * case.fibre_coarse_grain
+            lo.append(r)
+            hi.append(r)
+        else:
+            lo.append(0.5 * p.d_min_m)
+            hi.append(0.5 * p.d_max_m)
+    return min(lo), max(hi)
+
+
+def check_width(case: SpreadCase, dem: DemMaterial, psds) -> None:
+    """The periodic width must exceed the largest sphere with its neighbour skin, so that no
+    sphere reaches its own periodic image."""
+    rmin, rmax = _sphere_radii(case, dem, psds)
+    need = 2.0 * rmax + case.skin_fraction * rmin
+    if not case.bed_width_m > need:
+        raise InputError("bed_width_m", case.bed_width_m,
+                         f"must exceed {need:.3g} m: the periodic width must be wider than the largest "
+                         f"sphere (diameter {2 * rmax:.3g} m) with its neighbour skin")
+
+
+def check_cost(case: SpreadCase) -> SpreadCase:
+    """Refuse a case whose run would exceed the dem_steps bound, before any particle is made.
+
+    The time step is bounded from below by the Rayleigh time of the smallest sphere the
+    powder's size distributions allow (the run itself uses the smallest one it drew)."""
+    dem = load_dem(case.material, case.shear_modulus_Pa)
+    psds = _species_psds(case, dem)
+    check_width(case, dem, psds)
+    rho_min = min(s.density_kg_m3 for s in dem.species)
+    dt_r = rayleigh_time_step(_sphere_radii(case, dem, psds)[0], rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
+    phase_steps(case, case.time_step_s if case.time_step_s is not None else case.time_step_safety * dt_r)
+    return case
+
+
 @dataclass
 class Setup:
     case: SpreadCase
@@ -167,14 +228,24 @@ def _coarse_grain_scale(dem: DemMaterial, cg: float) -> np.ndarray:
     return sc
 
 
-def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
-    """Factory: base (fixed particles or wall) and deposited pile, engine ready to settle."""
+def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState | None = None,
+                layer_index: int = 1) -> Setup:
+    """Factory: base (fixed particles or wall) and deposited pile, engine ready to settle.
+
+    With `prior` (the bed after pass layer_index - 1), the previous layers replace the
+    generated base: held as frozen bodies (a fast neighbour wakes them), powder pushed
+    past the roller's travel is gone to the overflow, the platform has dropped by
+    (layer_index - 1) t, and the fresh dose is deposited on top.
+    """
     dem = load_dem(case.material, case.shear_modulus_Pa)
     par = pair_table(dem, _coarse_grain_scale(dem, case.fibre_coarse_grain))
-    rng = np.random.default_rng(case.seed)
+    # pass 1 draws from the case's seed (a one-layer run is the first pass); later passes
+    # draw fresh powder from (seed, pass)
+    rng = np.random.default_rng(case.seed if layer_index == 1 else [case.seed, layer_index])
     W, L, R = case.bed_width_m, case.bed_length_m, case.roller_radius_m
-    bodies = make_powder(case, dem, rng)
     psds = _species_psds(case, dem)
+    check_width(case, dem, psds)
+    bodies = make_powder(case, dem, rng)
     # --- time step from the smallest sphere (Rayleigh) ---
     rmin = min(float(b[1].min()) for b in bodies)
     rho_min = min(dem.species[b[2]].density_kg_m3 for b in bodies)
@@ -197,6 +268,7 @@ def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
         dt = case.time_step_s
     else:
         dt = case.time_step_safety * dt_r
+    phase_steps(case, dt)   # the step count is bounded before the factory allocates anything
     # --- base ---
     pos_l, rad_l, rho_l, spec_l, cid_l, fix_l = [], [], [], [], [], []
     base_top = 0.0
@@ -206,11 +278,29 @@ def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
     pile_h = max(0.4e-3, 4 * case.layer_thickness_m)
     pile_len = _pile_length(solid_vol / SOLID_FRACTION_GUESS, W, R, case.layer_thickness_m, pile_h)
     x_base = (-0.5e-3, L + pile_len + 0.5e-3)
-    if case.base == "particles":
+    n_prior_base = 0
+    if prior is not None:
+        keep = (prior.position_m[:, 0] < case.travel_m) | prior.fixed   # past it: overflow
+        fixed_base = prior.fixed[keep]
+        order = np.argsort(~fixed_base, kind="stable")       # the original base first
+        n_prior_base = int(fixed_base.sum())
+        pos_l.append(prior.position_m[keep][order])
+        rad_l.append(prior.radius_m[keep][order])
+        rho_l.append(prior.density_kg_m3[keep][order])
+        spec_l.append(prior.species[keep][order])
+        cid = prior.clump_id[keep][order]                    # clumps stay clumps: renumbered
+        _, inv = np.unique(cid, return_inverse=True)         # apart from the new pile's ids
+        cid_l.append(np.where(cid >= 0, PRIOR_CLUMP_ID0 + inv.reshape(-1), -1).astype(np.int64))
+        fix_l.append(np.ones(int(keep.sum()), bool))
+        base_top = prior.base_top_m + case.layer_thickness_m
+    elif case.base == "particles":
         k0, psd0 = base_psd
         if h <= psd0.d_min_m:
             raise InputError("base_thickness_m", h, f"must exceed the smallest diameter {psd0.d_min_m:.3g} m")
-        nbase = int(1.6 * 0.35 * (x_base[1] - x_base[0]) * W * h / psd0.mean_volume_m3()) + 1
+        nbase_est = 1.6 * 0.35 * (x_base[1] - x_base[0]) * W * h / psd0.mean_volume_m3()
+        check_bound("particles", nbase_est, "particle base", f"{nbase_est:.3g} particles",
+                    "bed_length_m x bed_width_m x base_thickness_m")
+        nbase = int(nbase_est) + 1
         d = psd0.sample(nbase, rng)
         d = d[d < h]
         bpos = deposit([(np.zeros((1, 3)), np.array([0.5 * x])) for x in d], x_base, W, rng,
@@ -279,6 +369,11 @@ def build_setup(case: SpreadCase, progress: bool = False) -> Setup:
               skin_m=case.skin_fraction * rmin,
               rolling_model=0 if case.rolling_model == "constant" else 1,
               domain=domain, max_speed_m_s=vmax)
+    if prior is not None:        # previous layers: powder at rest, held until something wakes it
+        n_prior = len(pos_l[0])
+        in_prior = np.zeros(eng.n_spheres, bool)
+        in_prior[np.argsort(eng.order)[n_prior_base:n_prior]] = True
+        eng.bfixed[np.unique(eng.sbody[in_prior])] = FROZEN
     return Setup(case, dem, par, dt, dt_r, base_top, roller_z, pile_len, eng)
 
 
@@ -298,7 +393,7 @@ def _state(setup: Setup, complete: bool, meta: dict | None = None) -> ParticleSt
     cid = np.empty(e.n_spheres, np.int64)
     cid[e.order] = e.scid
     fix = np.empty(e.n_spheres, bool)
-    fix[e.order] = e.bfixed[e.sbody] != 0
+    fix[e.order] = e.bfixed[e.sbody] == BASE
     c = setup.case
     m = {"time_step_s": setup.dt, "roller_x_m": e.walls.roller_x0_m + e.walls.speed_m_s * e.time_s,
          "roller_z_m": setup.roller_z, "roller_radius_m": c.roller_radius_m,
@@ -353,43 +448,107 @@ def _case_hash(case: SpreadCase) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _arrays_digest(arrays: dict) -> str:
+    """A hash of every array (name, dtype, shape, bytes): a checkpoint is resumed only intact."""
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        if k == "digest":
+            continue
+        a = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _read_checkpoint(path, chash: str):
+    """(engine, run info) of an intact engine checkpoint of this case; else an InputError."""
+    d = load_npz(path, "engine checkpoint")
+    why = "it is damaged or was not written by this version"
+    try:
+        if str(d.get("digest", "")) != _arrays_digest(d):
+            raise ValueError("its arrays do not match their digest")
+        info = json.loads(str(d.pop("run_info")))
+        d.pop("digest")
+        if info["case_hash"] != chash:
+            raise InputError("--resume", str(path.parent), "the checkpoint belongs to a different case "
+                             "(rerun without --resume, with --overwrite, to start over)")
+        return Dem.from_arrays(d), info
+    except (KeyError, ValueError, TypeError, IndexError) as exc:
+        raise InputError("--resume", str(path), f"the checkpoint cannot be resumed: {why} ({exc}); "
+                         "rerun with --overwrite to start over") from None
+
+
 # ----------------------------------------------------------------------------- the run
-def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = True) -> SpreadResult:
+#: what a spreading run writes in its folder (removed when the folder is overwritten)
+SPREAD_RESULTS = ("layer.npz", "summary.json", "mid_spread.npz", "snapshots", "snapshots.pvd",
+                  "checkpoint.npz", "checkpoint_engine.npz", "lammps", "layers")
+
+
+def spread(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: bool = False,
+           progress: bool = True) -> SpreadResult:
+    """Spread `case.layers` layers, each onto the previous ones; the result is the last.
+
+    One layer: the run below, in out_dir.  Several: pass k runs in
+    out_dir/layers/layer_kk (each checkpoints and resumes on its own; a finished pass is
+    not redone), and out_dir gets the last pass's layer.npz and a summary.json that
+    lists every pass.
+    """
+    if case.layers == 1:
+        return _spread_pass(case, out_dir, resume=resume, overwrite=overwrite, progress=progress)
+    chash = _case_hash(case)
+    out, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SPREAD_RESULTS, command="spread")
+    one = case.model_copy(update={"layers": 1})
+    prior, passes = None, []
+    for k in range(1, case.layers + 1):
+        sub, pass_hash = f"layers/layer_{k:02d}", f"{chash}-{k}"
+        done = inside(out, sub + "/layer.npz")
+        st = ParticleState.load(done) if resume and done.is_file() else None
+        if st is not None and st.complete and st.meta.get("pass_hash") == pass_hash:
+            prior = st
+        else:
+            prior = _spread_pass(one, inside(out, sub), resume=resume, overwrite=overwrite,
+                                 progress=progress, prior=prior, layer_index=k,
+                                 pass_hash=pass_hash).layer
+        passes.append({"layer_index": k, "dir": sub})
+    prior.save(inside(out, "layer.npz"))
+    summary = dict(read_json(inside(out, passes[-1]["dir"] + "/summary.json")),
+                   layers=case.layers, passes=passes, case=case.model_dump())
+    write_json(inside(out, "summary.json"), summary)
+    return SpreadResult(out, prior, summary)
+
+
+def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: bool = False,
+                 progress: bool = True, prior: ParticleState | None = None, layer_index: int = 1,
+                 pass_hash: str | None = None) -> SpreadResult:
     """Run factory -> settle -> spread -> settle and write the results into out_dir.
 
     Writes layer.npz (ParticleState, complete=True unless stopped by max_steps),
     summary.json, mid_spread.npz (velocities around the roller at mid-spread),
     snapshots/*.vtu + snapshots.pvd, checkpoint.npz + checkpoint_engine.npz.
-    `resume=True` continues from the checkpoint to the same result.
+    `resume=True` continues from the checkpoint to the same result.  The folder belongs to
+    one case (io.claim_out_dir): another case's folder is refused unless `overwrite`, which
+    clears it first.  snapshots = 0 writes no VTU at all.
     """
-    out = make_out_dir(out_dir)
+    chash = pass_hash or _case_hash(case)
+    out, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SPREAD_RESULTS, command="spread")
     ck_state, ck_eng = inside(out, "checkpoint.npz"), inside(out, "checkpoint_engine.npz")
     snapdir = inside(out, "snapshots")
-    chash = _case_hash(case)
     t_wall0 = time.perf_counter()
     prev_wall = 0.0
     snaps: list = []
     if resume and ck_eng.is_file():
-        d = load_npz(ck_eng, "engine checkpoint")
-        info = json.loads(str(d.pop("run_info")))
-        if info["case_hash"] != chash:
-            raise InputError("--resume", str(out), "the checkpoint belongs to a different case")
-        eng = Dem.from_arrays(d)
+        eng, info = _read_checkpoint(ck_eng, chash)
         dem = load_dem(case.material, case.shear_modulus_Pa)
         setup = Setup(case, dem, eng.par, eng.dt, info["rayleigh_s"], info["base_top"],
                       info["roller_z"], info["pile_length"], eng)
         prev_wall = info["wall_s"]
         snaps = [tuple(s) for s in info["snapshots"]]
-        step_sphere_wall = info["step_wall_s"]
     else:
-        setup = build_setup(case)
+        setup = build_setup(case, prior=prior, layer_index=layer_index)
         eng = setup.engine
-        step_sphere_wall = 0.0
     dt = setup.dt
-    n_settle = int(round(case.settle_time_s / dt))
+    n_settle, n_spread, n_final = phase_steps(case, dt)
     travel = case.travel_m
-    n_spread = max(1, int(round(travel / case.speed_m_s / dt)))
-    n_final = int(round(case.final_settle_time_s / dt))
     n_total = n_settle + n_spread + n_final
     stop_at = min(n_total, case.max_steps) if case.max_steps else n_total
     events = {n_settle, n_settle + n_spread, n_total, stop_at, n_settle + n_spread // 2}
@@ -398,8 +557,9 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
             events.add(n_settle + (n_spread * k) // case.snapshots)
     snap_steps = {n_settle + (n_spread * k) // case.snapshots for k in range(1, case.snapshots + 1)} \
         if case.snapshots else set()
-    snap_steps |= {0, n_settle, n_total}
-    events |= set(range(case.checkpoint_interval_steps, n_total, case.checkpoint_interval_steps))
+    if case.snapshots:
+        snap_steps |= {0, n_settle, n_total}
+    events |= set(range(case.checkpoint_interval_steps, stop_at, case.checkpoint_interval_steps))
     events = sorted(e for e in events if e <= stop_at)
 
     def set_walls(k):
@@ -411,12 +571,28 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
             x = 0.0 if k < n_settle else travel
             w.speed_m_s, w.omega_rad_s, w.roller_x0_m = 0.0, 0.0, x
 
+    freeze_every = None if case.freeze_lag_m is None else 0.25 * case.freeze_lag_m
+    last_freeze = [-np.inf]
+
+    def freeze_behind_roller(e):
+        """Hold what has come to rest behind the roller; release what a fast body can reach."""
+        w = e.walls
+        x_axis = w.roller_x0_m + w.speed_m_s * e.time_s
+        if x_axis - last_freeze[0] < freeze_every and w.speed_m_s > 0:
+            return
+        last_freeze[0] = x_axis
+        e.wake(case.wake_speed_m_s)
+        xmax = np.maximum.reduceat(e.sx[:, 0], e.bs[:-1]) if e.n_spheres else np.zeros(0)
+        e.freeze((xmax < x_axis - case.freeze_lag_m) & (e.body_speed() < case.freeze_speed_m_s))
+
     bar = None
     if progress:
         bar = tqdm(total=stop_at, initial=eng.steps, unit="step", dynamic_ncols=True,
                    desc="spread", mininterval=1.0)
 
     def cb(e):
+        if freeze_every is not None and e.steps > n_settle:
+            freeze_behind_roller(e)
         if bar is not None:
             bar.n = e.steps
             bar.set_postfix_str(f"t_sim={e.time_s * 1e3:.3f} ms", refresh=False)
@@ -441,10 +617,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
                 set_walls(k)
                 nxt = min(ev, n_settle if k < n_settle else
                           (n_settle + n_spread if k < n_settle + n_spread else n_total))
-                t0 = time.perf_counter()
                 eng.run(nxt - k, callback=cb)
-                if n_settle <= k < n_settle + n_spread:
-                    step_sphere_wall += time.perf_counter() - t0
             k = eng.steps
             if k == n_settle + n_spread // 2:
                 _state(setup, complete=False, meta={"stage": "mid_spread"}).save(
@@ -455,11 +628,11 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
                 info = {"case_hash": chash, "rayleigh_s": setup.rayleigh_s,
                         "base_top": setup.base_top, "roller_z": setup.roller_z,
                         "pile_length": setup.pile_length, "snapshots": snaps,
-                        "wall_s": prev_wall + time.perf_counter() - t_wall0,
-                        "step_wall_s": step_sphere_wall}
+                        "wall_s": prev_wall + time.perf_counter() - t_wall0}
                 _state(setup, complete=False, meta={"stage": "checkpoint"}).save(ck_state)
                 arr = eng.state_arrays()
                 arr["run_info"] = np.array(json.dumps(info))
+                arr["digest"] = np.array(_arrays_digest(arr))
                 save_npz(ck_eng, **arr)
     finally:
         if bar is not None:
@@ -469,11 +642,13 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
     if eng.lost:
         warnings.warn(f"{eng.lost} particle(s) left the domain and were removed from the run "
                       "(counted in summary.json particles_lost)")
-    layer = _state(setup, complete=complete, meta={"stage": "layer" if complete else "stopped_early"})
+    layer = _state(setup, complete=complete, meta={"stage": "layer" if complete else "stopped_early",
+                                                   "layer_index": layer_index,
+                                                   "pass_hash": chash})
     layer.save(inside(out, "layer.npz"))
-    moving = (eng.bfixed == 0)
+    moving = (eng.bfixed != BASE)
     spread_steps = max(0, min(eng.steps, n_settle + n_spread) - n_settle)
-    nmov_sph = int(np.count_nonzero(eng.bfixed[eng.sbody] == 0))
+    nmov_sph = int(np.count_nonzero(eng.bfixed[eng.sbody] != BASE))
     try:
         threads = numba.get_num_threads()
     except Exception:  # pragma: no cover
@@ -489,8 +664,9 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, progress: bool = 
         "rayleigh_time_step_s": setup.rayleigh_s,
         "simulated_time_s": eng.time_s,
         "wall_s": wall,
-        "sphere_steps_per_s": (nmov_sph * spread_steps / step_sphere_wall) if step_sphere_wall > 0
-        else (eng.sphere_steps / wall if wall > 0 else 0.0),
+        "sphere_steps_per_s": eng.sphere_steps / wall if wall > 0 else 0.0,
+        "moving_sphere_steps": int(eng.sphere_steps),
+        "frozen_at_end": int(np.count_nonzero(eng.bfixed[eng.sbody] == 2)),
         "particles_lost": int(eng.lost),
         "neighbour_rebuilds": int(eng.rebuilds),
         "complete": bool(complete),
