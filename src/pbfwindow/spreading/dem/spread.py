@@ -647,7 +647,6 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: 
                                                    "pass_hash": chash})
     layer.save(inside(out, "layer.npz"))
     moving = (eng.bfixed != BASE)
-    spread_steps = max(0, min(eng.steps, n_settle + n_spread) - n_settle)
     nmov_sph = int(np.count_nonzero(eng.bfixed[eng.sbody] != BASE))
     try:
         threads = numba.get_num_threads()

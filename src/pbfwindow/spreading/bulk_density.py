@@ -1,0 +1,432 @@
+"""Poured bulk density of the simulated powder (in the manner of ISO 60 / ASTM D7481).
+
+The same particles as the spreading runs (same PSD and truncation, same DEM species,
+contact law, pair parameters, shear modulus, fibre coarse-graining and time-step rule,
+built by the spreading factory `make_powder`) are poured into a cup, left to settle
+and measured:
+
+* **Cup.** Bottom: the substrate plane z = 0.  y: periodic (width `cup_width_m`), so
+  there is no wall across y.  x: two flat walls at x = 0 and x = cup_length_m, each a
+  square lattice of fixed spheres (radius r_w, spacing r_w: neighbours overlap, the
+  lattice holes are closed, the surface undulates by 0.29 r_w) that interact with the
+  powder through the METHOD's *wall* parameters (glass: no adhesion, mu = 0.1429), as
+  the substrate does.  The engine has no plane side walls, hence the lattice.
+* **Pour.** The bodies are scattered overlap-free, in random order, over a column above
+  the cup bottom at solid fraction `rain_solid_fraction` (a sparse rain, each body
+  clear of the walls), and every body is given the downward speed sqrt(2 g h) of a
+  fall from the funnel outlet (ISO 60: 20-30 mm above the cup; `drop_height_m`).  All
+  fall together, so each reaches the growing bed at about that speed, one after the
+  other, as in a pour.
+* **Settle.** Gravity and cohesion act, at least `min_settle_time_s` after the last body
+  landed, until the packing in the measuring box changes by less than
+  `packing_tolerance` between two checks `check_interval_s` apart and the median body
+  speed is below `settle_speed_m_s`.  (A kinetic-energy threshold does not work here: a
+  few bodies at the top surface keep rattling at ~0.1 m/s for milliseconds and carry
+  most of the kinetic energy, while the bulk below has come to rest.)
+* **Measure (strike-off).** The bulk density is the mass inside a measuring box divided
+  by its volume: x at least `wall_margin_d90` D90 away from either wall (no wall
+  effect), the whole periodic width in y, z from `bottom_margin_d90` D90 above the
+  bottom (no ordered wall layer) up to the strike-off height `top_margin_d90` D90 below
+  the 5th percentile of the top surface over the box (every column is full up to the
+  strike-off).  Spheres cut by a face contribute exactly the part of their volume
+  inside the box (the layer analysis' exact sphere-box volumes), so nothing is
+  counted by centre.  The packing profile phi(z) over the same x-y box is reported
+  too: a flat profile between the margins shows the box is bulk.
+
+What differs from the real test, and is reported: the cup is millimetre-sized, so the
+overburden at the measuring height is a few pascal against about 100 Pa in a 100 mL
+ISO cup (`overburden_Pa`); a cohesive powder compacts under that difference, so the
+simulated poured density is a lower bound of what the same spheres would give in a
+full-size cup.  `gravity_factor` > 1 raises gravity during the settle only (a
+centrifuge), to show that sensitivity.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from scipy.spatial import cKDTree
+from tqdm import tqdm
+
+from ..errors import InputError, from_validation
+from ..materials import load_material
+from ..stats import mean_halfwidth95
+from .dem import SpreadCase, load_dem, pair_table, rayleigh_time_step
+from .dem.engine import GRAVITY, Dem, Walls
+from .dem.spread import _coarse_grain_scale, _species_psds, make_powder
+from .layer.geometry import height_map, region_masses
+
+#: solid fraction the powder mass is sized with for the fill height: the dense end of what
+#: a pour gives (a pour from 25 mm packs the cohesive PEEK spheres at ~0.55, the impact
+#: energy being ~500x the JKR adhesion work), so that the bed reaches the fill height
+PACKING_GUESS = 0.55
+#: mean overburden of a 100 mL ISO 60 cup (about 40 mm deep, filled at ~0.35 g/cm3): rho g H / 2
+ISO60_CUP_DEPTH_M = 0.040
+
+
+class BulkDensitySettings(BaseModel):
+    """Every input of one simulated poured bulk-density test (SI units)."""
+
+    model_config = ConfigDict(extra="forbid")
+    # cup size in D50 of the (first) sphere species: 0.51 x 0.30 x 0.47 mm for PEEK, ~2200 spheres
+    cup_length_d50: float = Field(11.0, gt=0, description="x distance between the two cup walls, in D50")
+    cup_width_d50: float = Field(6.5, gt=0, description="y period of the cup, in D50")
+    fill_height_d50: float = Field(10.0, gt=0, description="poured height the powder mass is sized for, in D50")
+    drop_height_m: float = Field(0.025, ge=0, description="free fall from the funnel outlet (ISO 60: 20-30 mm)")
+    rain_solid_fraction: float = Field(0.12, gt=0.0, le=0.3, description="solid fraction of the rain column")
+    wall_sphere_radius_m: Optional[float] = Field(None, gt=0, description="cup wall lattice sphere radius "
+                                                                          "(None: D50 / 2)")
+    wall_margin_d90: float = Field(1.5, ge=0, description="measuring box distance from each wall, in D90")
+    bottom_margin_d90: float = Field(1.5, ge=0, description="measuring box start above the bottom, in D90")
+    top_margin_d90: float = Field(1.0, ge=0, description="strike-off depth below the surface, in D90")
+    min_settle_time_s: float = Field(0.5e-3, ge=0, description="settle after the last body has landed")
+    max_time_s: float = Field(15e-3, gt=0, description="simulated time limit of pour + settle")
+    check_interval_s: float = Field(0.25e-3, gt=0, description="settle check every this simulated time")
+    packing_tolerance: float = Field(0.002, gt=0, description="settled: box packing changed less than this "
+                                                              "since the last check ...")
+    settle_speed_m_s: float = Field(2e-3, gt=0, description="... and the median body speed is below this")
+    gravity_factor: float = Field(1.0, ge=1.0, le=1000.0, description="gravity multiplier during the settle")
+    profile_bin_d50: float = Field(0.5, gt=0, description="packing-profile bin height, in D50")
+    # the particle model: as the spreading case (SpreadCase fields of the same names)
+    psd_truncation: tuple[float, float] = (0.01, 0.99)
+    shear_modulus_Pa: Optional[float] = Field(None, gt=0)
+    fibre_coarse_grain: float = Field(1.0, ge=1.0, le=10.0)
+    time_step_safety: float = Field(0.2, gt=0, le=1.0)
+    rolling_model: Literal["constant", "epsd"] = "constant"
+
+    @classmethod
+    def build(cls, settings=None) -> "BulkDensitySettings":
+        """From None / a dict / a model; bad values -> InputError (field, value, allowed)."""
+        if isinstance(settings, cls):
+            return settings
+        try:
+            return cls(**dict(settings or {}))
+        except ValidationError as exc:
+            raise from_validation(exc, "bulk density ") from None
+
+
+class BulkDensityResult(BaseModel):
+    """One simulated poured bulk-density test: rho_bulk,DEM and how it was measured."""
+
+    model_config = ConfigDict(extra="forbid")
+    material: str
+    seed: int
+    density_kg_m3: float = Field(description="rho_bulk,DEM: mass in the measuring box / its volume")
+    density_g_cm3: float
+    packing_fraction: float = Field(description="solid volume in the measuring box / its volume")
+    tap_density_g_cm3: float = Field(description="the material's measured (tap) density, METHOD 1.3")
+    ratio_to_tap: float = Field(description="rho_bulk,DEM / measured tap density")
+    spheres: int = Field(description="powder spheres (clump spheres included)")
+    bodies: int
+    wall_spheres: int
+    mass_in_box_kg: float
+    box_m: tuple[float, float, float, float, float, float] = Field(
+        description="measuring box x0, x1, y0, y1, z0, z1 (z1 = strike-off height)")
+    surface_p5_m: float = Field(description="5th percentile of the top surface over the box")
+    overburden_Pa: float = Field(description="weight per area of the powder above the box middle")
+    iso60_overburden_Pa: float = Field(description="the same at mid-depth of a 100 mL ISO 60 cup")
+    profile_z_m: list[float]
+    profile_packing: list[float]
+    impact_speed_m_s: float
+    time_step_s: float
+    steps: int
+    simulated_time_s: float
+    kinetic_energy_per_body_J: float
+    median_speed_m_s: float
+    settled: bool = Field(description="the box packing stopped changing and the bodies came to rest")
+    particles_lost: int
+    wall_s: float
+    settings: BulkDensitySettings
+
+
+def measure_box(position_m, radius_m, density_kg_m3, species, solid_density_kg_m3, box_m,
+                period_y_m: float = 0.0) -> tuple[float, float]:
+    """(mass kg, packing fraction) inside box (x0, x1, y0, y1, z0, z1).
+
+    Exact partial volumes of the spheres cut by a face (layer.geometry.region_masses);
+    `density_kg_m3` is each sphere's effective density (clumps: overlaps removed, see
+    ParticleState), `solid_density_kg_m3[s]` the solid density of species s.
+    """
+    x0, x1, y0, y1, z0, z1 = map(float, box_m)
+    if not (x1 > x0 and y1 > y0 and z1 > z0):
+        raise InputError("measuring box", box_m, "needs x1 > x0, y1 > y0, z1 > z0")
+    spec = np.asarray(species, np.int64)
+    rho_s = np.asarray(solid_density_kg_m3, float)
+    m = region_masses(position_m, radius_m, density_kg_m3, spec, np.ones(len(radius_m), bool),
+                      np.array([x0, x1]), np.array([y0, y1]), z0, z1, period_y_m, n_species=len(rho_s))
+    per_species = m[0, 0, :]
+    vol = (x1 - x0) * (y1 - y0) * (z1 - z0)
+    return float(per_species.sum()), float((per_species / rho_s).sum() / vol)
+
+
+def packing_profile(position_m, radius_m, density_kg_m3, species, solid_density_kg_m3, x_range_m,
+                    y_range_m, z_edges_m, period_y_m: float = 0.0) -> np.ndarray:
+    """Packing fraction in each z bin of an x-y box (exact partial volumes)."""
+    return np.array([measure_box(position_m, radius_m, density_kg_m3, species, solid_density_kg_m3,
+                                 (*x_range_m, *y_range_m, a, b), period_y_m)[1]
+                     for a, b in zip(z_edges_m[:-1], z_edges_m[1:])])
+
+
+def _wall_lattice(x_face: float, side: int, r: float, width: float, height: float) -> np.ndarray:
+    """Centres of a square lattice (spacing r) of spheres whose surface is the plane x = x_face."""
+    ny = max(1, int(math.ceil(width / r)))
+    nz = max(1, int(math.ceil(height / r))) + 1
+    yy, zz = np.meshgrid((np.arange(ny) + 0.5) * width / ny, np.arange(nz) * r, indexing="ij")
+    x = np.full(yy.size, x_face - side * r)
+    return np.column_stack([x, yy.ravel(), zz.ravel()])
+
+
+def rain_positions(bodies, length_m: float, width_m: float, height_m: float, rng: np.random.Generator,
+                   max_rounds: int = 500) -> np.ndarray:
+    """Sphere positions of bodies (offsets, radii) scattered overlap-free over a column.
+
+    Each body gets a random orientation about z and a centre uniform in
+    [R_b, length - R_b] x [0, width) (periodic) x [R_b, height - R_b], R_b its bounding
+    radius, so it clears the cup walls; of two overlapping bodies (by bounding spheres)
+    the smaller is drawn again, until none overlaps.  Returns (sum n, 3), y wrapped into [0, width)."""
+    nb = len(bodies)
+    ang = rng.uniform(0, 2 * np.pi, nb)
+    offs, Rb = [], np.empty(nb)
+    for k, ((o, r), a) in enumerate(zip(bodies, ang)):
+        c, s_ = math.cos(a), math.sin(a)
+        o = np.asarray(o, float)
+        o = np.column_stack([c * o[:, 0] - s_ * o[:, 1], s_ * o[:, 0] + c * o[:, 1], o[:, 2]])
+        offs.append(o)
+        Rb[k] = float(np.max(np.linalg.norm(o, axis=1) + np.asarray(r, float)))
+    if np.any(2 * Rb >= length_m) or np.any(2 * Rb >= height_m):
+        raise InputError("cup", (length_m, height_m), "is smaller than a body; make it larger")
+
+    def draw(idx):
+        cen[idx, 0] = rng.uniform(Rb[idx], length_m - Rb[idx])
+        cen[idx, 1] = rng.uniform(0.0, width_m, len(idx))
+        cen[idx, 2] = rng.uniform(Rb[idx], height_m - Rb[idx])
+
+    cen = np.empty((nb, 3))
+    draw(np.arange(nb))
+    big = 10.0 * (length_m + height_m)
+    for _ in range(max_rounds):
+        tree = cKDTree(cen, boxsize=[big, width_m, big])
+        pairs = tree.query_pairs(2.0 * float(Rb.max()), output_type="ndarray")
+        if len(pairs):
+            d = cen[pairs[:, 0]] - cen[pairs[:, 1]]
+            d[:, 1] -= width_m * np.round(d[:, 1] / width_m)
+            pairs = pairs[np.linalg.norm(d, axis=1) < (Rb[pairs[:, 0]] + Rb[pairs[:, 1]]) * (1 + 1e-6)]
+        if not len(pairs):
+            break
+        # the smaller body of each pair moves: a small one finds a gap, a big one hardly
+        small = np.where(Rb[pairs[:, 0]] < Rb[pairs[:, 1]], pairs[:, 0], pairs[:, 1])
+        draw(np.unique(small))
+    else:
+        raise InputError("rain_solid_fraction", None, "the rain is too dense to place the bodies apart")
+    pos = np.concatenate([cen[k] + o for k, o in enumerate(offs)])
+    pos[:, 1] -= width_m * np.floor(pos[:, 1] / width_m)
+    return pos
+
+
+def _par_with_cup_wall(par: np.ndarray) -> tuple[np.ndarray, int]:
+    """The pair table with one more species, the cup wall, that interacts like the wall.
+
+    pair_table's layout: species 0..S-1, index S the wall.  The new table has the wall
+    sphere species at S and the wall at S + 1; (cup wall, cup wall) and (cup wall,
+    wall) pairs never meet (fixed bodies)."""
+    S = par.shape[0] - 1
+    out = np.zeros((S + 2, S + 2, par.shape[2]))
+    out[:S, :S] = par[:S, :S]
+    for k in (S, S + 1):
+        out[k, :S] = par[S, :S]
+        out[:S, k] = par[:S, S]
+    out[S, S + 1] = out[S + 1, S] = par[S, 0]
+    return out, S
+
+
+def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: BulkDensitySettings | dict | None = None,
+                           progress: bool = False) -> BulkDensityResult:
+    """Pour the material's DEM powder into a cup, settle, strike off, measure (module doc)."""
+    t_wall = time.perf_counter()
+    st = BulkDensitySettings.build(settings)
+    mat = load_material(material)
+    dem = load_dem(material, st.shear_modulus_Pa)
+    par = pair_table(dem, _coarse_grain_scale(dem, st.fibre_coarse_grain))
+    par, wall_species = _par_with_cup_wall(par)
+    case = SpreadCase.build(material=str(material), powder_mass_kg=1e-9, seed=int(seed),
+                            psd_truncation=tuple(st.psd_truncation), fibre_coarse_grain=st.fibre_coarse_grain,
+                            shear_modulus_Pa=st.shear_modulus_Pa)
+    psds = _species_psds(case, dem)
+    k0 = next((k for k, s in enumerate(dem.species) if s.shape == "sphere"), 0)
+    d50, d90 = psds[k0].volume_quantile(0.5), psds[k0].volume_quantile(0.9)
+    L, W, H = st.cup_length_d50 * d50, st.cup_width_d50 * d50, st.fill_height_d50 * d50
+    case = case.model_copy(update={"powder_mass_kg": PACKING_GUESS * mat.solid.density_kg_m3 * L * W * H})
+    rng = np.random.default_rng(seed)
+    bodies = make_powder(case, dem, rng)
+    rw = st.wall_sphere_radius_m or 0.5 * d50
+    # --- cup walls and the rain above the cup ---
+    wall_h = 2.5 * H           # the rain falls straight down: the walls need only hold the bed
+    wpos = np.concatenate([_wall_lattice(0.0, +1, rw, W, wall_h), _wall_lattice(L, -1, rw, W, wall_h)])
+    wrad = np.full(len(wpos), rw)
+    solid = sum(b[3] * len(b[1]) * 4 / 3 * math.pi * b[1][0] ** 3 / dem.species[b[2]].density_kg_m3 for b in bodies)
+    ppos = rain_positions([(b[0], b[1]) for b in bodies], L, W, solid / (st.rain_solid_fraction * L * W), rng)
+    rad = np.concatenate([b[1] for b in bodies])
+    rho = np.concatenate([np.full(len(b[1]), b[3]) for b in bodies])
+    spec = np.concatenate([np.full(len(b[1]), b[2]) for b in bodies])
+    cid, c = [], 0
+    for b in bodies:
+        if len(b[1]) > 1:
+            cid.append(np.full(len(b[1]), c))
+            c += 1
+        else:
+            cid.append(-np.ones(1, np.int64))
+    cid = np.concatenate(cid)
+    n_p = len(rad)
+    v0 = math.sqrt(2.0 * 9.81 * st.drop_height_m)
+    rmin = float(rad.min())
+    rho_min = min(dem.species[b[2]].density_kg_m3 for b in bodies)
+    dt = st.time_step_safety * rayleigh_time_step(rmin, rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
+    vel = np.zeros((n_p + len(wpos), 3))
+    vel[:n_p, 2] = -v0
+    top = float(ppos[:, 2].max())
+    eng = Dem(np.concatenate([ppos, wpos]), np.concatenate([rad, wrad]),
+              np.concatenate([rho, np.full(len(wpos), mat.solid.density_kg_m3)]),
+              np.concatenate([spec, np.full(len(wpos), wall_species)]), par, width_m=W, time_step_s=dt,
+              clump_id=np.concatenate([cid, -np.ones(len(wpos), np.int64)]),
+              fixed=np.r_[np.zeros(n_p, bool), np.ones(len(wpos), bool)], velocity_m_s=vel,
+              walls=Walls(substrate=True), skin_m=0.2 * rmin,
+              rolling_model=0 if st.rolling_model == "constant" else 1,
+              domain=(-L, 2 * L, -1e-3, top + 10 * H), max_speed_m_s=20.0 * v0 + 5.0)
+    # --- pour, then settle ---
+    g = 9.81
+    fall = max(0.0, top - H)          # the last body's fall onto the bed: fall = v0 t + g t^2 / 2
+    t_land = (math.sqrt(v0 * v0 + 2.0 * g * fall) - v0) / g
+    mov = eng.bfixed == 0
+    powder = np.r_[np.ones(n_p, bool), np.zeros(len(wpos), bool)]
+    rad_all, rho_all = np.concatenate([rad, wrad]), np.concatenate([rho, np.zeros(len(wpos))])
+    spec_all = np.concatenate([spec, np.zeros(len(wpos), np.int64)])
+    rho_solid = np.array([s.density_kg_m3 for s in dem.species])
+    x0, x1 = st.wall_margin_d90 * d90, L - st.wall_margin_d90 * d90
+    if x1 - x0 < d90:
+        raise InputError("wall_margin_d90", st.wall_margin_d90, f"leaves no measuring box in a cup of {L:g} m")
+    z0 = st.bottom_margin_d90 * d90
+
+    def powder_now():
+        active = np.empty(eng.n_spheres, bool)
+        active[eng.order] = eng.bactive[eng.sbody] != 0
+        keep = powder & active
+        return eng.sphere_positions()[keep], rad_all[keep], rho_all[keep], spec_all[keep]
+
+    def strike_off():
+        """(box, mass, packing, surface p5) of the powder as it lies now."""
+        P, Rr, RHO, SP = powder_now()
+        _, _, hm = height_map(P, Rr, (x0, x1), (0.0, W), 0.25 * d50, 0.0, W)
+        surf = float(np.percentile(hm, 5))
+        z1 = surf - st.top_margin_d90 * d90
+        if z1 - z0 < d90:
+            return None, 0.0, math.nan, surf
+        box = (x0, x1, 0.0, W, z0, z1)
+        m, phi = measure_box(P, Rr, RHO, SP, rho_solid, box, W)
+        return box, m, phi, surf
+
+    chunk = max(1, int(round(st.check_interval_s / dt)))
+    n_min = int(round((t_land + st.min_settle_time_s) / dt))
+    n_max = int(round(st.max_time_s / dt))
+    bar = tqdm(total=n_max, unit="step", desc=f"bulk density {mat.key} s{seed}", mininterval=1.0) \
+        if progress else None
+    phi_prev, settled, v_med = math.nan, False, math.inf
+    try:
+        while eng.steps < n_max:
+            if eng.steps * dt >= t_land and st.gravity_factor != 1.0:
+                eng.gravity = GRAVITY * st.gravity_factor
+            eng.run(min(chunk, n_max - eng.steps))
+            eng.rebuild()     # a chunk that ends on a stale Verlet list must not start the next one
+            v_med = float(np.median(np.linalg.norm(eng.bv[mov & (eng.bactive != 0)], axis=1)))
+            if bar is not None:
+                bar.n = eng.steps
+                bar.set_postfix_str(f"median speed {v_med:.2e} m/s, packing {phi_prev:.4f}", refresh=False)
+                bar.refresh()
+            if eng.steps >= n_min:
+                box, _, phi, surf = strike_off()
+                if box is None:       # the bed only compacts from here: no box will fit
+                    break
+                settled = bool(abs(phi - phi_prev) < st.packing_tolerance and v_med < st.settle_speed_m_s)
+                phi_prev = phi
+                if settled:
+                    break
+    finally:
+        if bar is not None:
+            bar.close()
+    eng.gravity = GRAVITY
+    # --- strike off and measure ---
+    box, m_box, phi, surf = strike_off()
+    if box is None:
+        raise InputError("fill_height_d50", st.fill_height_d50, f"the settled powder (surface {surf:.3g} m) leaves "
+                         "less than one D90 between the bottom and top margins; pour more")
+    P, Rr, RHO, SP = powder_now()
+    x0, x1, _, _, z0, z1 = box
+    vol = (x1 - x0) * W * (z1 - z0)
+    edges = np.arange(0.0, surf + 1e-12, st.profile_bin_d50 * d50)
+    prof = packing_profile(P, Rr, RHO, SP, rho_solid, (x0, x1), (0.0, W), edges, W)
+    rho_b = m_box / vol
+    over = rho_b * g * (surf - 0.5 * (z0 + z1))
+    tap = mat.powder.tap_density_kg_m3
+    ke = eng.kinetic_energy() / max(1, int(np.count_nonzero(mov & (eng.bactive != 0))))
+    return BulkDensityResult(
+        material=mat.key, seed=int(seed), density_kg_m3=rho_b, density_g_cm3=rho_b / 1000.0, packing_fraction=phi,
+        tap_density_g_cm3=tap / 1000.0, ratio_to_tap=rho_b / tap, spheres=n_p, bodies=len(bodies),
+        wall_spheres=len(wpos), mass_in_box_kg=m_box, box_m=box, surface_p5_m=surf, overburden_Pa=over,
+        iso60_overburden_Pa=rho_b * g * 0.5 * ISO60_CUP_DEPTH_M,
+        profile_z_m=list(0.5 * (edges[1:] + edges[:-1])), profile_packing=[float(v) for v in prof],
+        impact_speed_m_s=v0, time_step_s=dt, steps=int(eng.steps), simulated_time_s=float(eng.time_s),
+        kinetic_energy_per_body_J=float(ke), median_speed_m_s=v_med, settled=settled, particles_lost=int(eng.lost),
+        wall_s=time.perf_counter() - t_wall, settings=st)
+
+
+class BulkDensitySummary(BaseModel):
+    """rho_bulk,DEM over several seeds: the runs, their mean and 95 % half-width (bulk_density.json)."""
+
+    model_config = ConfigDict(extra="forbid")
+    material: str
+    density_kg_m3: float
+    density_g_cm3: float
+    density_ci95_kg_m3: Optional[float]          # None with one seed
+    packing_fraction: float
+    tap_density_g_cm3: float
+    ratio_to_tap: float
+    seeds: list[int]
+    runs: list[BulkDensityResult]
+
+
+def bulk_density_over_seeds(material: str = "peek", *, seeds=(0,), settings=None,
+                            progress: bool = False) -> BulkDensitySummary:
+    """simulated_bulk_density for each seed, and the mean with its 95 % interval."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise InputError("seeds", seeds, "needs at least one seed")
+    runs = [simulated_bulk_density(material, seed=s, settings=settings, progress=progress) for s in seeds]
+    rho = np.array([r.density_kg_m3 for r in runs])
+    hw = mean_halfwidth95(rho) if len(rho) > 1 else None
+    tap = runs[0].tap_density_g_cm3
+    return BulkDensitySummary(material=runs[0].material, density_kg_m3=float(rho.mean()),
+                              density_g_cm3=float(rho.mean()) / 1000.0, density_ci95_kg_m3=hw,
+                              packing_fraction=float(np.mean([r.packing_fraction for r in runs])),
+                              tap_density_g_cm3=tap, ratio_to_tap=float(rho.mean()) / 1000.0 / tap,
+                              seeds=seeds, runs=runs)
+
+
+def plot_packing_profile(runs: list[BulkDensityResult], path) -> str:
+    """Packing fraction against height in the measuring columns, each seed, with the box marked."""
+    from ..plotting import Figure, save_png
+    rho = float(np.mean([r.density_g_cm3 for r in runs]))
+    fig = Figure(figsize=(5.0, 4.2))
+    ax = fig.subplots()
+    for r in runs:
+        z = np.asarray(r.profile_z_m) * 1e3
+        ax.plot(r.profile_packing, z, "-o", ms=3, label=f"seed {r.seed}: box {r.packing_fraction:.3f}")
+        ax.axhspan(r.box_m[4] * 1e3, r.box_m[5] * 1e3, color="tab:green", alpha=0.08)
+    ax.set_xlabel("packing fraction")
+    ax.set_ylabel("height above the cup bottom (mm)")
+    ax.set_title(f"{runs[0].material}: poured cup, rho_bulk,DEM = {rho:.3f} g/cm³\n"
+                 f"(measured tap density {runs[0].tap_density_g_cm3:.3f} g/cm³; shaded: measuring box)", fontsize=9)
+    ax.legend(fontsize=7)
+    return str(save_png(fig, path, dpi=120))
