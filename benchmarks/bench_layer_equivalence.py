@@ -1,0 +1,95 @@
+"""Layer equivalence of the spreading shortcuts: layer metrics over seeds, with 95 % intervals, side by side.
+
+Runs one study point (PEEK on the study bed, the study's dosed pile) for several seeds in
+each variant and prints packing, SD of the 9 sub-regions, Sq and bare-patch fraction as
+mean ± 95 % Student-t half-width, with the moving sphere-steps and wall time:
+
+    # the G convergence study (docs/dem.md)
+    python benchmarks/bench_layer_equivalence.py --vary shear_modulus_Pa=3e7,1e8,3e8
+    # freezing against no freezing at a thin/fast and a thick/slow point, G = 3e7
+    python benchmarks/bench_layer_equivalence.py --vary freeze_lag_m=none,0.3e-3 \
+        --point 0.10,0.5 --point 0.15,0.1 --set shear_modulus_Pa=3e7
+
+--point t_mm,u_m_s (default 0.12,0.2), --seeds N (default 3), --workers W (default 2, one
+numba thread each), --out DIR (runs are kept there and reused: an interrupted benchmark
+resumes). Writes DIR/equivalence.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+METRICS = ("density_mean_g_cm3", "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_patch_fraction")
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+
+def _value(text: str):
+    return None if text.lower() == "none" else float(text)
+
+
+def _run(job: dict) -> dict:
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    from pbfwindow.spreading.dem import SpreadCase, spread
+    from pbfwindow.spreading.study import study_cases, layer_metrics
+    done = Path(job["dir"]) / "result.json"
+    if done.is_file():
+        return json.loads(done.read_text())
+    c = study_cases("peek", [(job["u"], job["t"])], 1, job["case"])[0]
+    c["seed"] = job["seed"]
+    case = SpreadCase.build(**c)
+    t0 = time.perf_counter()
+    res = spread(case, job["dir"], progress=False, overwrite=True)
+    out = dict(job, wall_s=time.perf_counter() - t0, moving_sphere_steps=res.summary["moving_sphere_steps"],
+               **layer_metrics(res.layer, "peek"))
+    done.write_text(json.dumps(out))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vary", required=True, help="FIELD=v1,v2,... (a SpreadCase field; 'none' for None)")
+    ap.add_argument("--point", action="append", help="t_mm,u_m_s (repeatable; default 0.12,0.2)")
+    ap.add_argument("--set", action="append", default=[], help="FIELD=value for every run")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="equivalence-runs")
+    a = ap.parse_args(argv)
+    field, values = a.vary.split("=", 1)
+    fixed = {k: _value(v) for k, v in (s.split("=", 1) for s in a.set)}
+    points = [tuple(float(x) for x in p.split(",")) for p in (a.point or ["0.12,0.2"])]
+    jobs = [{"t": t, "u": u, "seed": s, "variant": v, "case": {**fixed, field: _value(v)},
+             "dir": str(Path(a.out) / f"t{t:g}_u{u:g}_{field}{v}_s{s}")}
+            for t, u in points for v in values.split(",") for s in range(a.seeds)]
+    with ProcessPoolExecutor(a.workers) as ex:
+        rows = list(ex.map(_run, jobs))
+    print(f"\n| t (mm) | u (m/s) | {field} | seeds | " + " | ".join(METRICS)
+          + " | moving sphere-steps | wall (s) |")
+    print("|---" * (len(METRICS) + 6) + "|")
+    table = []
+    for t, u in points:
+        for v in values.split(","):
+            grp = [r for r in rows if r["t"] == t and r["u"] == u and r["variant"] == v]
+            cells = {}
+            for m in METRICS:
+                xs = [r[m] for r in grp]
+                hw = T975.get(len(xs) - 1, 1.96) * statistics.stdev(xs) / math.sqrt(len(xs)) if len(xs) > 1 else math.nan
+                cells[m] = (statistics.mean(xs), hw)
+            steps = statistics.mean(r["moving_sphere_steps"] for r in grp)
+            wall = statistics.mean(r["wall_s"] for r in grp)
+            table.append({"t_mm": t, "u_m_s": u, field: v, "seeds": len(grp), "steps": steps, "wall_s": wall,
+                          **{m: list(c) for m, c in cells.items()}})
+            print(f"| {t:g} | {u:g} | {v} | {len(grp)} | "
+                  + " | ".join(f"{c[0]:.4g} ± {c[1]:.2g}" for c in cells.values()) + f" | {steps:.3g} | {wall:.0f} |")
+    Path(a.out).mkdir(parents=True, exist_ok=True)
+    (Path(a.out) / "equivalence.json").write_text(json.dumps({"runs": rows, "table": table}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
