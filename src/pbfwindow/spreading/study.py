@@ -302,7 +302,6 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
                             keep=("points", "runs", "bulk_density_*.json"), command="spreading-study")
     t0 = time.perf_counter()
     tasks = study_tasks(material, points, seeds, case, root, engine=engine, lammps=lammps)
-    bulk = study_bulk_density(material, root, bulk_density_kg_m3, case, bulk_density_settings, progress)
     rows, failed, reused, counts = run_until_precise(
         lambda n: study_tasks(material, points, n, case, root, engine=engine, lammps=lammps), tasks, root,
         seeds=int(seeds), target_halfwidth_g_cm3=target_halfwidth_g_cm3, max_seeds=max_seeds,
@@ -312,6 +311,8 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
         raise PointsFailed("spreading study", f"{len(failed)} of {len(failed)} runs",
                            f"every run failed; the first (u = {c['speed_m_s']:g} m/s, "
                            f"t = {c['layer_thickness_m'] * 1e3:g} mm, seed {c['seed']}): {err}")
+    # the cup only scales the finished rows: poured after the runs, never for a study that failed
+    bulk = study_bulk_density(material, root, bulk_density_kg_m3, case, bulk_density_settings, progress)
     rho_bulk = None if bulk_density_kg_m3 is None else (
         bulk.density_kg_m3 if bulk is not None else float(bulk_density_kg_m3))
     rows = with_relative_density(rows, rho_bulk)
