@@ -5,6 +5,7 @@ Nothing here runs a real DEM spread or thermal sweep past its validation: where 
 would only be refused after a run started, the run is replaced by a stub that fails the
 test if it is reached."""
 
+import numpy as np
 import pytest
 
 from pbfwindow.cli.main import main
@@ -45,3 +46,20 @@ def no_dem(monkeypatch):
     import importlib
     sp = importlib.import_module("pbfwindow.spreading.dem.spread")
     monkeypatch.setattr(sp, "deposit", lambda *a, **k: pytest.fail("the DEM factory started"))
+
+
+@pytest.fixture
+def layer_file():
+    """write(path, **arrays): a valid 3-sphere layer.npz with some arrays replaced."""
+    def write(path, **over):
+        n = 3
+        a = dict(format=np.array("pbfwindow-particles-1"), position_m=np.full((n, 3), 1e-4),
+                 radius_m=np.full(n, 2e-5), density_kg_m3=np.full(n, 1300.0), velocity_m_s=np.zeros((n, 3)),
+                 clump_id=-np.ones(n, np.int64), species=np.zeros(n, np.int64), species_names=np.array(["peek"]),
+                 fixed=np.zeros(n, bool), box_m=np.array([0.0, 1e-3, 0.0, 5e-4]), substrate_z_m=np.array(0.0),
+                 base_top_m=np.array(0.0), layer_thickness_m=np.array(1.3e-4), time_s=np.array(0.0),
+                 complete=np.array(True), meta_keys=np.array(["material"]), meta_values=np.array(["peek"]))
+        a.update(over)
+        np.savez_compressed(path, **a)
+        return path
+    return write

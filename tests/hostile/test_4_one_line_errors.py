@@ -61,27 +61,14 @@ def test_bad_calibration_file(tmp_path, refused, no_runs, cal, needles):
     refused(["sinter", "--calibration", p, "--out", tmp_path / "o", "--quiet"], *needles)
 
 
-def _state(path, **over):
-    n = 3
-    a = dict(format=np.array("pbfwindow-particles-1"), position_m=np.full((n, 3), 1e-4),
-             radius_m=np.full(n, 2e-5), density_kg_m3=np.full(n, 1300.0), velocity_m_s=np.zeros((n, 3)),
-             clump_id=-np.ones(n, np.int64), species=np.zeros(n, np.int64), species_names=np.array(["peek"]),
-             fixed=np.zeros(n, bool), box_m=np.array([0.0, 1e-3, 0.0, 5e-4]), substrate_z_m=np.array(0.0),
-             base_top_m=np.array(0.0), layer_thickness_m=np.array(1.3e-4), time_s=np.array(0.0),
-             complete=np.array(True), meta_keys=np.array(["material"]), meta_values=np.array(["peek"]))
-    a.update(over)
-    np.savez_compressed(path, **a)
-    return path
-
-
 @pytest.mark.parametrize("over, needles", [
     ({"position_m": np.zeros((3, 2))}, ["array position_m", "(3, 2)", "(n, 3)"]),
     ({"radius_m": np.zeros(5)}, ["array radius_m", "(5,)"]),
     ({"species": np.zeros(3)}, ["array species", "float64", "i or u"]),
     ({"box_m": np.array(["a", "b", "c", "d"])}, ["array box_m", "<U1"]),
 ])
-def test_npz_wrong_shape_or_dtype(tmp_path, refused, over, needles):
-    refused(["layer", _state(tmp_path / "s.npz", **over), "--out", tmp_path / "o"], *needles)
+def test_npz_wrong_shape_or_dtype(tmp_path, refused, over, needles, layer_file):
+    refused(["layer", layer_file(tmp_path / "s.npz", **over), "--out", tmp_path / "o"], *needles)
 
 
 def _resume_folder(tmp_path, engine_bytes=None, arrays=None):

@@ -41,19 +41,6 @@ def test_reference_peak_temperature_1e308(tmp_path, refused):
     refused(["calibrate", "--reference", ref, "--out", tmp_path / "o"], "peak_temperature_C", "1e+308", "< 3000")
 
 
-def _state(path, **over):
-    n = 3
-    a = dict(format=np.array("pbfwindow-particles-1"), position_m=np.full((n, 3), 1e-4),
-             radius_m=np.full(n, 2e-5), density_kg_m3=np.full(n, 1300.0), velocity_m_s=np.zeros((n, 3)),
-             clump_id=-np.ones(n, np.int64), species=np.zeros(n, np.int64), species_names=np.array(["peek"]),
-             fixed=np.zeros(n, bool), box_m=np.array([0.0, 1e-3, 0.0, 5e-4]), substrate_z_m=np.array(0.0),
-             base_top_m=np.array(0.0), layer_thickness_m=np.array(1.3e-4), time_s=np.array(0.0),
-             complete=np.array(True), meta_keys=np.array(["material"]), meta_values=np.array(["peek"]))
-    a.update(over)
-    np.savez_compressed(path, **a)
-    return path
-
-
 @pytest.mark.parametrize("over, needles", [
     ({"box_m": np.array([1e-3, 0.0, 0.0, 5e-4])}, ["box_m", "x0 < x1"]),
     ({"box_m": np.array([0.0, np.nan, 0.0, 5e-4])}, ["box_m", "nan", "finite"]),
@@ -61,8 +48,8 @@ def _state(path, **over):
     ({"species": np.array([0, -1, 0])}, ["species", "-1"]),
     ({"density_kg_m3": np.array([1300.0, -1.0, np.inf])}, ["density_kg_m3", "> 0"]),
 ])
-def test_layer_file_nonsense(tmp_path, refused, over, needles):
-    refused(["layer", _state(tmp_path / "s.npz", **over), "--out", tmp_path / "o"], *needles)
+def test_layer_file_nonsense(tmp_path, refused, over, needles, layer_file):
+    refused(["layer", layer_file(tmp_path / "s.npz", **over), "--out", tmp_path / "o"], *needles)
 
 
 @pytest.fixture
