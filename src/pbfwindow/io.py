@@ -63,23 +63,40 @@ def claim_out_dir(path, chash: str, *, overwrite: bool = False, results: Sequenc
     ones.  The marker is written before the run starts.
     """
     root = out_dir(path)
-    marker = root / RUN_MARKER
-    old = _read_marker(marker)
+    old, found = _refuse_other_case(root, path, chash, overwrite, results)
     if old is not None and old.get("case_hash") == chash:
         return root, True
-    found = sorted({q for n in results for q in root.glob(n)})
     if old is not None or found:
-        if not overwrite:
-            held = (f"the results of another case ({old.get('case_hash')})" if old is not None
-                    else f"earlier results {[q.name for q in found]}")
-            raise InputError("--out", str(path), f"holds {held}: resume only the same case there, use "
-                                                 "--overwrite to replace them, or choose another folder")
         if old is not None:
             _clear(root, keep)
         for q in found:
             _remove(q)
-    write_json(marker, {"case_hash": chash, "command": command})
+    write_json(root / RUN_MARKER, {"case_hash": chash, "command": command})
     return root, False
+
+
+def check_out_dir(path, chash: str, *, overwrite: bool = False, results: Sequence[str] = ()) -> None:
+    """Refuse what claim_out_dir would refuse, touching nothing (a run checks its folder,
+    builds and checks its case, and only then claims the folder)."""
+    root = Path(path).expanduser().resolve()
+    if root.exists() and not root.is_dir():
+        raise InputError("--out", str(path), "must be a folder, not a file")
+    if root.is_dir():
+        _refuse_other_case(root, path, chash, overwrite, results)
+
+
+def _refuse_other_case(root: Path, path, chash: str, overwrite: bool, results: Sequence[str]):
+    """(marker, earlier results) of the folder; InputError if they belong to another case."""
+    old = _read_marker(root / RUN_MARKER)
+    if old is not None and old.get("case_hash") == chash:
+        return old, []
+    found = sorted({q for n in results for q in root.glob(n)})
+    if (old is not None or found) and not overwrite:
+        held = (f"the results of another case ({old.get('case_hash')})" if old is not None
+                else f"earlier results {[q.name for q in found]}")
+        raise InputError("--out", str(path), f"holds {held}: resume only the same case there, use "
+                                             "--overwrite to replace them, or choose another folder")
+    return old, found
 
 
 def _read_marker(marker: Path) -> dict | None:

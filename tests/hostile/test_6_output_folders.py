@@ -94,7 +94,7 @@ def test_interrupted_other_case_leaves_no_old_layer(tmp_path, refused, monkeypat
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
-    monkeypatch.setattr(sp, "build_setup", interrupted)
+    monkeypatch.setattr(sp.Dem, "run", interrupted)       # the first steps, after the bed is built
     refused(["spread", "--seed", "2", "--out", out, "--no-progress", "--overwrite"], "interrupted", code=130)
     assert not (out / "layer.npz").exists() and not (out / "summary.json").exists()
     refused(["layer", out / "layer.npz", "--out", tmp_path / "lo"], "layer.npz", "not found")
@@ -112,3 +112,13 @@ def test_calibrate_checks_out_before_the_fit(tmp_path, refused, monkeypatch):
     _old_run(out, files=("calibration.json",))
     refused(["calibrate", "--reference", ref, "--out", out], "--out", "--overwrite")
     assert (out / "calibration.json").read_text() == "old"
+
+
+def test_spread_refused_by_its_bed_leaves_no_folder(tmp_path):
+    """A case the factory refuses (a time step above the Rayleigh limit) fails before --out is claimed."""
+    from pbfwindow.spreading.dem import spread
+    out = tmp_path / "o"
+    case = SpreadCase.build(bed_length_m=0.6e-3, bed_width_m=0.25e-3, time_step_s=1e-6)
+    with pytest.raises(InputError, match="time_step_s"):
+        spread(case, out, progress=False)
+    assert not out.exists()

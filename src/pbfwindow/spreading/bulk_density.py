@@ -57,7 +57,7 @@ from ..materials import load_material
 from ..stats import mean_halfwidth95
 from .dem import SpreadCase, load_dem, pair_table, rayleigh_time_step
 from .dem.engine import GRAVITY, Dem, Walls
-from .dem.spread import _coarse_grain_scale, _species_psds, make_powder
+from .dem.spread import coarse_grain_scale, species_psds, make_powder
 from .layer.geometry import height_map, region_masses
 
 #: solid fraction the powder mass is sized with for the fill height: the dense end of what
@@ -250,12 +250,12 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
     st = BulkDensitySettings.build(settings)
     mat = load_material(material)
     dem = load_dem(material, st.shear_modulus_Pa)
-    par = pair_table(dem, _coarse_grain_scale(dem, st.fibre_coarse_grain))
+    par = pair_table(dem, coarse_grain_scale(dem, st.fibre_coarse_grain))
     par, wall_species = _par_with_cup_wall(par)
     case = SpreadCase.build(material=str(material), powder_mass_kg=1e-9, seed=int(seed),
                             psd_truncation=tuple(st.psd_truncation), fibre_coarse_grain=st.fibre_coarse_grain,
                             shear_modulus_Pa=st.shear_modulus_Pa)
-    psds = _species_psds(case, dem)
+    psds = species_psds(case, dem)
     k0 = next((k for k, s in enumerate(dem.species) if s.shape == "sphere"), 0)
     d50, d90 = psds[k0].volume_quantile(0.5), psds[k0].volume_quantile(0.9)
     L, W, H = st.cup_length_d50 * d50, st.cup_width_d50 * d50, st.fill_height_d50 * d50

@@ -5,7 +5,7 @@ import pytest
 
 from pbfwindow.spreading.dem import SpreadCase, spread
 from pbfwindow.spreading.dem.params import load_dem
-from pbfwindow.spreading.dem.spread import _coarse_grain_scale, make_powder
+from pbfwindow.spreading.dem.spread import coarse_grain_scale, make_powder
 
 BLEND = dict(material="peek-cf30", bed_length_m=0.3e-3, bed_width_m=0.15e-3,
              roller_diameter_m=1e-3, shear_modulus_Pa=1e7, psd_truncation=(0.05, 0.99),
@@ -24,7 +24,7 @@ def test_blend_mass_fraction_and_coarse_graining(cg):
     assert abs(frac - 0.3) < 0.03
     fib = [b for b in bodies if b[2] == 1]
     assert np.allclose([b[1][0] for b in fib], 3.5e-6 * cg)
-    sc = _coarse_grain_scale(dem, cg)
+    sc = coarse_grain_scale(dem, cg)
     assert sc[0, 0] == 1.0 and sc[0, 1] == cg and sc[1, 1] == cg and sc[1, 2] == cg
 
 

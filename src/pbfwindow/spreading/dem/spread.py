@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ...errors import InputError
-from ...io import (atomic_path, claim_out_dir, inside, load_npz, read_json, save_npz, write_json,
+from ...io import (atomic_path, check_out_dir, claim_out_dir, inside, load_npz, read_json, save_npz, write_json,
                    write_text)
 from ...limits import check as check_bound
 from ...materials import load_material
@@ -55,7 +55,7 @@ class SpreadResult:
 
 
 # ----------------------------------------------------------------------------- powder
-def _species_psds(case: SpreadCase, dem: DemMaterial):
+def species_psds(case: SpreadCase, dem: DemMaterial):
     out = []
     for s in dem.species:
         psd = fit_psd(s.d10_um * 1e-6, s.d50_um * 1e-6, s.d90_um * 1e-6, tuple(case.psd_truncation))
@@ -78,7 +78,7 @@ def make_powder(case: SpreadCase, dem: DemMaterial, rng: np.random.Generator):
     (coarse-grained by `fibre_coarse_grain` = c: diameter and length x c, count
     / c^3, same mass) are chains of overlapping spheres.
     """
-    psds = _species_psds(case, dem)
+    psds = species_psds(case, dem)
     sph = [k for k, s in enumerate(dem.species) if s.shape == "sphere"]
     if case.dose_factor is not None:
         total = case.dosed_mass_kg(load_material(case.material).powder.tap_density_kg_m3)
@@ -188,7 +188,7 @@ def check_cost(case: SpreadCase) -> SpreadCase:
     The time step is bounded from below by the Rayleigh time of the smallest sphere the
     powder's size distributions allow (the run itself uses the smallest one it drew)."""
     dem = load_dem(case.material, case.shear_modulus_Pa)
-    psds = _species_psds(case, dem)
+    psds = species_psds(case, dem)
     check_width(case, dem, psds)
     rho_min = min(s.density_kg_m3 for s in dem.species)
     dt_r = rayleigh_time_step(_sphere_radii(case, dem, psds)[0], rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
@@ -209,7 +209,7 @@ class Setup:
     engine: Dem
 
 
-def _coarse_grain_scale(dem: DemMaterial, cg: float) -> np.ndarray:
+def coarse_grain_scale(dem: DemMaterial, cg: float) -> np.ndarray:
     """Surface energy factors for coarse-grained fibres: pairs with a fibre x c.
 
     Rule (Bierwisch et al. 2009 style, stress-preserving): sizes x c, density,
@@ -238,12 +238,12 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
     (layer_index - 1) t, and the fresh dose is deposited on top.
     """
     dem = load_dem(case.material, case.shear_modulus_Pa)
-    par = pair_table(dem, _coarse_grain_scale(dem, case.fibre_coarse_grain))
+    par = pair_table(dem, coarse_grain_scale(dem, case.fibre_coarse_grain))
     # pass 1 draws from the case's seed (a one-layer run is the first pass); later passes
     # draw fresh powder from (seed, pass)
     rng = np.random.default_rng(case.seed if layer_index == 1 else [case.seed, layer_index])
     W, L, R = case.bed_width_m, case.bed_length_m, case.roller_radius_m
-    psds = _species_psds(case, dem)
+    psds = species_psds(case, dem)
     check_width(case, dem, psds)
     bodies = make_powder(case, dem, rng)
     # --- time step from the smallest sphere (Rayleigh) ---
@@ -495,6 +495,7 @@ def spread(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: bool =
     """
     if case.layers == 1:
         return _spread_pass(case, out_dir, resume=resume, overwrite=overwrite, progress=progress)
+    check_cost(case)            # before the folder is claimed
     chash = _case_hash(case)
     out, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SPREAD_RESULTS, command="spread")
     one = case.model_copy(update={"layers": 1})
@@ -530,6 +531,11 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: 
     clears it first.  snapshots = 0 writes no VTU at all.
     """
     chash = pass_hash or _case_hash(case)
+    # the folder is checked, then a fresh run builds (and so checks) its bed, and only then is the
+    # folder claimed (cleared with overwrite): a refused case leaves the folder as it was
+    check_out_dir(out_dir, chash, overwrite=overwrite, results=SPREAD_RESULTS)
+    setup = None if resume and (Path(out_dir) / "checkpoint_engine.npz").is_file() else \
+        build_setup(case, prior=prior, layer_index=layer_index)
     out, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=SPREAD_RESULTS, command="spread")
     ck_state, ck_eng = inside(out, "checkpoint.npz"), inside(out, "checkpoint_engine.npz")
     snapdir = inside(out, "snapshots")
@@ -544,7 +550,7 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: 
         prev_wall = info["wall_s"]
         snaps = [tuple(s) for s in info["snapshots"]]
     else:
-        setup = build_setup(case, prior=prior, layer_index=layer_index)
+        setup = setup or build_setup(case, prior=prior, layer_index=layer_index)
         eng = setup.engine
     dt = setup.dt
     n_settle, n_spread, n_final = phase_steps(case, dt)
