@@ -71,7 +71,7 @@ def test_search_finds_a_thinner_layer(tmp_path):
     assert items[:2] == ["layer thickness t", "roller speed"] and "interior hatch h" in items
     for line in rec["lines"]:
         assert "e-" not in line["value"] and len(line["value"]) <= 8      # meaningful digits, no raw floats
-    sp = out["speed_spread"]          # the recipe's window at the machine's extreme speeds
+    sp = out["speed_dependence"]          # the recipe's window at the machine's extreme speeds
     assert {r["edge"] for r in sp["rows"]} == {"lower edge", "upper edge", "interior"}
     assert sp["rows"][0]["speed_slow_mm_s"] == pytest.approx(500.0)
     if sp["exceeds_fit_residual"]:     # the recipe then also gives the (v, P) points from the tracks

@@ -218,18 +218,18 @@ def make_recipe(s2: dict, layer: LayerChoice, machine: dict, bed: str, reason: s
                   lines=recipe_lines(s2["window"], layer, machine) if ok else [], reason=reason, tried=tried)
 
 
-def with_speed_spread(recipe: Recipe, spread: dict | None) -> Recipe:
+def with_speed_dependence(recipe: Recipe, dependence: dict | None) -> Recipe:
     """The recipe with the (v, P) points from the tracks at the fastest speed, when P and v apart
-    at equal E_P move T_max or d by more than the E_P fits' residual (sintering.speed_spread)."""
-    if not spread or not spread.get("exceeds_fit_residual") or not recipe.lines or not spread.get("pv_window"):
+    at equal E_P move T_max or d by more than the E_P fits' residual (sintering.speed_dependence)."""
+    if not (dependence and dependence.get("exceeds_fit_residual") and recipe.lines and dependence.get("pv_window")):
         return recipe
-    fast = spread["pv_window"][-1]
+    fast = dependence["pv_window"][-1]
     if fast.get("power_max_W") is None:
         return recipe
-    worst = max(spread["rows"], key=lambda r: abs(r["peak_temperature_spread_K"]))
-    why = (f"at equal E_P, T_max moves {worst['peak_temperature_spread_K']:+.0f} K from {worst['speed_slow_mm_s']:.0f} "
+    worst = max(dependence["rows"], key=lambda r: abs(r["peak_temperature_change_K"]))
+    why = (f"at equal E_P, T_max moves {worst['peak_temperature_change_K']:+.0f} K from {worst['speed_slow_mm_s']:.0f} "
            f"to {worst['speed_fast_mm_s']:.0f} mm/s at the {worst['edge']}, more than the E_P fits' "
-           f"{spread['peak_temperature_fit_rms_K']:.1f} K residual")
+           f"{dependence['peak_temperature_fit_rms_K']:.1f} K residual")
     v = fast["speed_mm_s"]
     extra = [RecipeLine(item=f"contour P at v = {v:.0f} mm/s (tracks)", value=f"{fast['power_max_W']:.1f}", unit="W",
                         source=f"the upper edge of the window from the tracks at that speed ({why})",

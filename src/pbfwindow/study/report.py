@@ -52,7 +52,7 @@ def write_report(study: dict, path) -> Path:
              f"<p>{html.escape(study['software'])}; wall time {study['wall_s']:.0f} s.</p>"]
     parts.append(_what_to_print_section(study))
     parts.append(_porosity_section(study))
-    parts.append(_speed_spread_section(study))
+    parts.append(_speed_dependence_section(study))
     for n in study["notes"]:
         parts.append(f"<p class='note'>{html.escape(_plain(n))}</p>")
     parts.append("<h2>Result</h2>")
@@ -265,17 +265,17 @@ def _porosity_section(study: dict) -> str:
     return "\n".join(parts)
 
 
-def _speed_spread_section(study: dict) -> str:
+def _speed_dependence_section(study: dict) -> str:
     """P and v apart at equal E_P: d and T_max at the extreme speeds, the (v, P) window from tracks."""
-    sp = study.get("speed_spread")
+    sp = study.get("speed_dependence")
     if not sp:
         return ""
     rows = [{"edge": r["edge"], "E_P (J/mm²)": f"{r['energy_density_J_mm2']:.4f}",
              "v slow / fast (mm/s)": f"{r['speed_slow_mm_s']:.0f} / {r['speed_fast_mm_s']:.0f}",
              "d slow / fast (mm)": f"{r['depth_slow_mm']:.3f} / {r['depth_fast_mm']:.3f}",
-             "d spread": f"{100 * r['depth_spread_rel']:+.1f} %",
+             "d change": f"{100 * r['depth_change_rel']:+.1f} %",
              "T_max slow / fast (°C)": f"{r['peak_temperature_slow_C']:.0f} / {r['peak_temperature_fast_C']:.0f}",
-             "T_max spread (K)": f"{r['peak_temperature_spread_K']:+.0f}"} for r in sp["rows"]]
+             "T_max change (K)": f"{r['peak_temperature_change_K']:+.0f}"} for r in sp["rows"]]
     cols = list(rows[0]) if rows else []
     parts = ["<h2>P and v apart at equal E_P</h2>",
              "<p>The window's edges and interior run at the machine's slowest speed and at the fastest one "
@@ -287,7 +287,7 @@ def _speed_spread_section(study: dict) -> str:
                "P range (W)": (f"{w['power_min_W']:.1f} – {w['power_max_W']:.1f}" if w.get("power_min_W") else "none"),
                "interior P (W)": f"{w['interior_power_W']:.1f}" if w.get("interior_power_W") else "none",
                "note": w.get("reason") or ""} for w in sp["pv_window"]]
-        parts.append("<p>The spread exceeds the fit residual, so the window is also derived from the tracks at "
+        parts.append("<p>The change exceeds the fit residual, so the window is also derived from the tracks at "
                      "each speed alone, in the (v, P) plane:</p>" + _table(pv, list(pv[0])))
     return "\n".join(parts)
 

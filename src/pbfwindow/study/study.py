@@ -27,13 +27,13 @@ from ..schema import FINITE_INPUT, Number
 from ..sintering.calibration import apply_calibration
 from ..sintering.laser import DEFAULT_MACHINE, MachineLimits
 from ..sintering.melt_pool import MeltPoolRow
-from ..sintering.speed_spread import speed_spread
+from ..sintering.speed_dependence import speed_dependence
 from ..sintering.track import DEFAULT_MESH, SinteringSettings, check_points, check_sweep, parse_mesh, run_sinter
 from ..sintering.window import LaserWindow, NoWindow
 from ..spreading.lammps.run import check_case_lammps
 from ..spreading.study import MAX_SEEDS, check_spreading_study, run_spreading_study
 from ..spreading.window import SpreadingWindow, make_criteria
-from .recipe import Recipe, candidate_layers, make_recipe, plain_reason, printable, with_speed_spread
+from .recipe import Recipe, candidate_layers, make_recipe, plain_reason, printable, with_speed_dependence
 from .report import write_report
 
 
@@ -84,7 +84,7 @@ class SinteringSection(BaseModel):
     # when the optimal layer has no contour or interior point, try the other acceptable layers
     search_recipe: bool = True
     # P and v apart at equal E_P: the recipe's window edges at the machine's extreme speeds
-    speed_spread: bool = True
+    speed_dependence: bool = True
     calibration: Optional[str] = None
     fallback_layer_thickness_mm: Number(ge=0.01, le=2.0) = 0.13
     haz_outer_C: Number(optional=True) = None
@@ -270,17 +270,18 @@ def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dic
         if "error" in stage2[name]:
             notes.append(f"Sintering ({name} porosity {porosity:.3f}): {stage2[name]['error']}")
     recipe = _recipe(case, mat, win1, stage2, variants[0][0], t_opt, root, progress)
-    spread = _speed_spread(case, mat, recipe, stage2, root, progress, notes) if case.sintering.speed_spread else None
-    recipe = with_speed_spread(recipe, spread)
+    dependence = (_speed_dependence(case, mat, recipe, stage2, root, progress, notes)
+                  if case.sintering.speed_dependence else None)
+    recipe = with_speed_dependence(recipe, dependence)
     hetero = {}
     if case.sintering.heterogeneous:
         hetero = _heterogeneous_stage(case, mat, rows1, win1, root, progress, notes)
     return {"layer_thickness_mm": t_opt, "packing_fraction": pf, "handoff": handoff, "sintering": stage2,
-            "recipe": recipe.model_dump(), "speed_spread": spread, "heterogeneous": hetero}
+            "recipe": recipe.model_dump(), "speed_dependence": dependence, "heterogeneous": hetero}
 
 
-def _speed_spread(case: StudyCase, mat, recipe: Recipe, stage2: dict, root, progress, notes) -> dict | None:
-    """speed_spread on the window the recipe comes from (None without a window)."""
+def _speed_dependence(case: StudyCase, mat, recipe: Recipe, stage2: dict, root, progress, notes) -> dict | None:
+    """speed_dependence on the window the recipe comes from (None without a window)."""
     key = next((k for k, v in stage2.items() if k.startswith("recipe_")), recipe.bed)
     s2 = stage2.get(key) or {}
     if "window" not in s2 or recipe.layer is None:
@@ -288,9 +289,9 @@ def _speed_spread(case: StudyCase, mat, recipe: Recipe, stage2: dict, root, prog
     s = SinteringSettings(layer_thickness_m=recipe.layer.layer_thickness_mm * 1e-3, mesh=case.sintering.mesh,
                           porosity=s2["porosity"], haz_outer_C=case.sintering.haz_outer_C)
     try:
-        sp = speed_spread(mat, LaserWindow.model_validate(s2["window"]),
-                          [MeltPoolRow.model_validate(r) for r in s2["rows"]], s, case.machine.model_dump(),
-                          store_dir=inside(root, "speed_spread_points"), progress=progress)
+        sp = speed_dependence(mat, LaserWindow.model_validate(s2["window"]),
+                              [MeltPoolRow.model_validate(r) for r in s2["rows"]], s, case.machine.model_dump(),
+                              store_dir=inside(root, "speed_dependence_points"), progress=progress)
     except InputError as exc:
         notes.append(f"P and v apart at equal E_P: not run ({exc})")
         return None

@@ -1,9 +1,9 @@
-"""P and v apart at equal E_P (pbfwindow.sintering.speed_spread)."""
+"""P and v apart at equal E_P (pbfwindow.sintering.speed_dependence)."""
 
 import pytest
 
 from pbfwindow.errors import InputError
-from pbfwindow.sintering.speed_spread import BEYOND_UPPER, speed_spread
+from pbfwindow.sintering.speed_dependence import BEYOND_UPPER, speed_dependence
 from pbfwindow.sintering.track import SinteringSettings, run_sinter
 
 COARSE = SinteringSettings(track_length_m=1.8e-3, mesh=(60e-6, 60e-6, 40e-6))
@@ -18,16 +18,16 @@ def sweep():
 @pytest.mark.slow
 def test_slow_scans_run_cooler_at_equal_energy_density(sweep):
     """At one E_P a slow scan gives conduction more time: its peak temperature is lower."""
-    sp = speed_spread("peek", sweep.window, sweep.rows, COARSE, MACHINE)
+    sp = speed_dependence("peek", sweep.window, sweep.rows, COARSE, MACHINE)
     assert {r.edge for r in sp.rows} == {"lower edge", "upper edge", "interior"}
     e_top = BEYOND_UPPER * sweep.window.bounds.energy_density_max_J_mm2
     for r in sp.rows:
         assert r.speed_slow_mm_s == pytest.approx(1000.0)
         assert r.speed_fast_mm_s == pytest.approx(min(5000.0, 50.0 / (e_top * 0.6)))
         assert r.peak_temperature_fast_C > r.peak_temperature_slow_C + 1.0
-        assert r.peak_temperature_spread_K == pytest.approx(r.peak_temperature_fast_C - r.peak_temperature_slow_C)
+        assert r.peak_temperature_change_K == pytest.approx(r.peak_temperature_fast_C - r.peak_temperature_slow_C)
     # the hotter the pool, the steeper its gradients: the spread grows from the lower to the upper edge
-    by = {r.edge: r.peak_temperature_spread_K for r in sp.rows}
+    by = {r.edge: r.peak_temperature_change_K for r in sp.rows}
     assert by["lower edge"] < by["interior"] < by["upper edge"]
     assert len(sp.tracks) == 8
     # the spread exceeds the E_P fits' residual here, so the window comes from the tracks at each speed
@@ -41,4 +41,4 @@ def test_slow_scans_run_cooler_at_equal_energy_density(sweep):
 
 def test_needs_a_speed_range(sweep):
     with pytest.raises(InputError, match="speed"):
-        speed_spread("peek", sweep.window, sweep.rows, COARSE, {"power_max_W": 50.0})
+        speed_dependence("peek", sweep.window, sweep.rows, COARSE, {"power_max_W": 50.0})

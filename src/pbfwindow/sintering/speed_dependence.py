@@ -5,7 +5,7 @@ conduct heat away than a fast one.  This runs the window's boundary energy densi
 (lower edge, interior, upper edge, and 15 % beyond the upper edge so that it is
 bracketed) at two speeds: the machine's slowest, and the fastest speed at which every
 one of them stays within the power limit.  It reports how far d and T_max move between
-the two at equal E_P, against the residual of the E_P fits.  Where the spread is larger,
+the two at equal E_P, against the residual of the E_P fits.  Where the change is larger,
 the window is derived again from the tracks at each speed alone (the same fits and
 rules, pbfwindow.sintering.window) and given in the (v, P) plane: at each speed the
 power range and the interior power.
@@ -29,7 +29,7 @@ BEYOND_UPPER = 1.15   # the extra energy density past the upper edge, so the per
 
 
 class SpreadRow(Record):
-    """One boundary energy density at the two speeds: the melt pool at each and the spread."""
+    """One boundary energy density at the two speeds: the melt pool at each and the change between them."""
 
     edge: str
     energy_density_J_mm2: Number(gt=0)
@@ -39,8 +39,8 @@ class SpreadRow(Record):
     depth_fast_mm: Number(ge=0)
     peak_temperature_slow_C: Number()
     peak_temperature_fast_C: Number()
-    depth_spread_rel: Number()          # (d_fast - d_slow) / d at the E_P fit
-    peak_temperature_spread_K: Number()  # T_fast - T_slow
+    depth_change_rel: Number()          # (d_fast - d_slow) / d at the E_P fit
+    peak_temperature_change_K: Number()  # T_fast - T_slow
 
 
 class SpeedWindow(Record):
@@ -54,8 +54,8 @@ class SpeedWindow(Record):
     reason: Optional[str] = None
 
 
-class SpeedSpread(Record):
-    """The spread at equal E_P, the E_P fits' residual it is judged against, and the (v, P) window."""
+class SpeedDependence(Record):
+    """The change at equal E_P, the E_P fits' residual it is judged against, and the (v, P) window."""
 
     rows: list[SpreadRow]
     depth_fit_rms_rel: Number(ge=0)
@@ -73,9 +73,9 @@ def _fit_rms(rows: list[MeltPoolRow], window: LaserWindow) -> tuple[float, float
     return float(np.sqrt(np.mean(np.square(d)))), float(np.sqrt(np.mean(np.square(T))))
 
 
-def speed_spread(material: Material | str, window: LaserWindow, sweep_rows: list[MeltPoolRow],
-                 settings: SinteringSettings | None = None, machine: MachineLimits | dict | None = None,
-                 *, store_dir=None, progress: bool = False) -> SpeedSpread:
+def speed_dependence(material: Material | str, window: LaserWindow, sweep_rows: list[MeltPoolRow],
+                     settings: SinteringSettings | None = None, machine: MachineLimits | dict | None = None,
+                     *, store_dir=None, progress: bool = False) -> SpeedDependence:
     """Run the window's boundary tracks at the two extreme speeds (see the module doc)."""
     material = load_material(material) if isinstance(material, str) else material
     s = settings or SinteringSettings()
@@ -109,13 +109,13 @@ def speed_spread(material: Material | str, window: LaserWindow, sweep_rows: list
                               depth_slow_mm=a.depth_mm, depth_fast_mm=c.depth_mm,
                               peak_temperature_slow_C=a.peak_temperature_C,
                               peak_temperature_fast_C=c.peak_temperature_C,
-                              depth_spread_rel=(c.depth_mm - a.depth_mm) / fit_value(fd, e),
-                              peak_temperature_spread_K=c.peak_temperature_C - a.peak_temperature_C))
+                              depth_change_rel=(c.depth_mm - a.depth_mm) / fit_value(fd, e),
+                              peak_temperature_change_K=c.peak_temperature_C - a.peak_temperature_C))
     rms_d, rms_T = _fit_rms(sweep_rows, window)
-    exceeds = any(abs(r.depth_spread_rel) > rms_d or abs(r.peak_temperature_spread_K) > rms_T for r in rows)
+    exceeds = any(abs(r.depth_change_rel) > rms_d or abs(r.peak_temperature_change_K) > rms_T for r in rows)
     pv = [_window_at_speed(v, [r for r in tracks if abs(r.speed_mm_s - v) <= 1e-6 * v], window, phi)
           for v in (v_slow, v_fast)] if exceeds else []
-    return SpeedSpread(rows=rows, depth_fit_rms_rel=rms_d, peak_temperature_fit_rms_K=rms_T,
+    return SpeedDependence(rows=rows, depth_fit_rms_rel=rms_d, peak_temperature_fit_rms_K=rms_T,
                        exceeds_fit_residual=exceeds, pv_window=pv, tracks=tracks)
 
 
