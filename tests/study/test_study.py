@@ -44,6 +44,24 @@ def test_study_end_to_end(tmp_path, coarse_material, tiny_case, loose_criteria):
     assert study["sintering"]["measured"]["porosity"] > study["sintering"]["tap"]["porosity"]
     assert windows["measured"]["energy_density_min_J_mm2"] < windows["tap"]["energy_density_min_J_mm2"]
     assert windows["measured"]["energy_density_max_J_mm2"] < windows["tap"]["energy_density_max_J_mm2"]
+    # the hand-off is taken against stage 1's rho_bulk,DEM (450 kg/m3 in this case)
+    ho = study["handoff"]
+    assert ho["reference_density_kg_m3"] == pytest.approx(450.0) and "rho_bulk,DEM" in ho["reference_density_source"]
+    assert study["sintering"]["relative"]["porosity"] == pytest.approx(1 - pf * 1300.0 / 450.0 * (1 - 0.68), abs=2e-3)
+
+
+def test_reference_density_of_the_hand_off(fake_bulk_density):
+    """rho_ref: the case's value, else stage 1's rho_bulk,DEM (simulated or given), else the tap density."""
+    from pbfwindow.study.study import reference_density
+    bulk = fake_bulk_density("peek", 0)
+    simulated = StudyCase.build({})
+    assert reference_density(simulated, bulk)[0] == pytest.approx(bulk.density_kg_m3)
+    assert reference_density(simulated, None) == (None, None)          # no cup: the tap density
+    given = StudyCase.build({"spreading": {"bulk_density_kg_m3": 701.0}})
+    assert reference_density(given, None)[0] == pytest.approx(701.0)
+    own = StudyCase.build({"spreading": {"bulk_density_kg_m3": 701.0},
+                           "sintering": {"reference_density_kg_m3": 500.0, "reference_density_source": "mine"}})
+    assert reference_density(own, bulk) == (500.0, "mine")
 
 
 def test_study_cli_bad_case(tmp_path, capsys):

@@ -9,11 +9,15 @@ state its calibration was made in:
     porosity_eff = 1 - (rho_layer / rho_ref) (1 - phi_ref)
 
 rho_ref: the density that stage 1 gives for the calibration's bed, i.e. the simulated
-bulk density of the DEM powder (rho_bulk,DEM).  Until the project has that number,
-the tap density of METHOD 1.3 stands in for it (`reference_density`); then
-porosity_eff equals the layer's own porosity, and the report says so.  A layer at
-exactly rho_ref gets phi_ref, i.e. the calibrated bed; a denser layer gets a lower
-porosity (more mass to heat, and more extinction per unit depth).
+bulk density of the DEM powder (rho_bulk,DEM, spreading.bulk_density; the study passes
+it).  Without it the tap density of METHOD 1.3 stands in (porosity_eff is then the
+layer's own porosity), and the record says so.  A layer at exactly rho_ref gets
+phi_ref, i.e. the calibrated bed; a denser layer gets a lower porosity (more mass to
+heat, and more extinction per unit depth).
+
+rho_bulk,DEM is a poured density and phi_ref a tap-density porosity: the real powder's
+poured density lies below its tap density by its Hausner ratio (not published), so a
+layer's porosity_eff taken against rho_bulk,DEM is, if anything, too low.
 
 The mapped-layer path (docs/mapping.md) uses the same reference: every element's
 solid fraction is scaled by `solid_fraction_scale` = (1 - phi_ref) rho_solid / rho_ref,
@@ -27,7 +31,7 @@ from ..materials import Material
 from ..schema import Number, Record
 
 TAP_DENSITY_SOURCE = ("tap density of the powder (METHOD 1.3), standing in for the simulated bulk density "
-                      "of the DEM powder until that is available")
+                      "of the DEM powder, which this run does not have")
 
 
 def reference_porosity(material: Material) -> float:

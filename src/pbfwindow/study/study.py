@@ -30,6 +30,7 @@ from ..sintering.melt_pool import MeltPoolRow
 from ..sintering.speed_dependence import speed_dependence
 from ..sintering.track import DEFAULT_MESH, SinteringSettings, check_points, check_sweep, parse_mesh, run_sinter
 from ..sintering.window import LaserWindow, NoWindow
+from ..spreading.bulk_density import BulkDensityResult
 from ..spreading.lammps.run import check_case_lammps
 from ..spreading.study import MAX_SEEDS, check_spreading_study, run_spreading_study
 from ..spreading.window import SpreadingWindow, make_criteria
@@ -77,8 +78,8 @@ class SinteringSection(BaseModel):
     # measured: the layer's own porosity; tap: the tap-density porosity; both: relative and
     # measured side by side; all: the three
     porosity: Literal["relative", "measured", "tap", "both", "all"] = "relative"
-    # rho_ref of the hand-off (kg/m3); None: the tap density, standing in for the simulated bulk
-    # density of the DEM powder until that is available
+    # rho_ref of the hand-off (kg/m3); None: stage 1's rho_bulk,DEM (spreading.bulk_density_kg_m3),
+    # or the tap density where the study has none
     reference_density_kg_m3: Number(gt=0, le=2.0e4, optional=True) = None
     reference_density_source: Optional[str] = None
     # when the optimal layer has no contour or interior point, try the other acceptable layers
@@ -203,7 +204,8 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
                                  bootstrap_resamples=sp.bootstrap_resamples)
     win1 = stage1.window
     notes = []
-    stage2 = sintering_stage(case, mat, win1, stage1.rows, root, progress, notes)
+    stage2 = sintering_stage(case, mat, win1, stage1.rows, root, progress, notes,
+                             reference=reference_density(case, stage1.bulk_density))
     study = {
         "software": f"pbfwindow {__version__}",
         "case": case.model_dump(),
@@ -228,23 +230,40 @@ VARIANTS = {"relative": ("relative",), "measured": ("measured",), "tap": ("tap",
             "both": ("relative", "measured"), "all": ("relative", "measured", "tap")}
 
 
-def _variants(case: StudyCase, mat, packing_fraction: float | None) -> tuple[list, dict | None]:
+BULK_DEM_SOURCE = ("rho_bulk,DEM, the poured-cup bulk density of the study's own spheres "
+                   "(spreading.bulk_density), standing for the powder the optics were calibrated on")
+
+
+def reference_density(case: StudyCase, bulk: BulkDensityResult | None) -> tuple[float | None, str | None]:
+    """rho_ref of the hand-off and where it comes from: the case's value, else stage 1's
+    rho_bulk,DEM (simulated or given), else (None, None): the tap density (coupling.handoff)."""
+    sec, sp = case.sintering, case.spreading
+    if sec.reference_density_kg_m3 is not None:
+        return sec.reference_density_kg_m3, sec.reference_density_source
+    if bulk is not None:
+        return bulk.density_kg_m3, BULK_DEM_SOURCE
+    if sp.bulk_density_kg_m3 not in (None, "simulate"):
+        return float(sp.bulk_density_kg_m3), BULK_DEM_SOURCE + ", as given in the case"
+    return None, None
+
+
+def _variants(case: StudyCase, mat, packing_fraction: float | None,
+              reference=(None, None)) -> tuple[list, dict | None]:
     """[(name, porosity, reason)] of the stage-2 beds and the hand-off record (None without a layer)."""
-    sec = case.sintering
     if packing_fraction is None:
         return [("tap", mat.porosity, "no acceptable layer: the tap-density powder")], None
     rho_layer = float(packing_fraction) * mat.solid.density_kg_m3
-    ho = hand_off(mat, rho_layer, sec.reference_density_kg_m3, sec.reference_density_source)
+    ho = hand_off(mat, rho_layer, *reference)
     what = {"relative": (ho.effective_porosity, "the layer relative to the state the optics were calibrated in: "
                          f"1 - (rho_layer / rho_ref)(1 - phi_ref), rho_ref = {ho.reference_density_kg_m3:.1f} "
                          f"kg/m3 ({ho.reference_density_source}), phi_ref = {ho.reference_porosity:.3f}"),
             "measured": (ho.layer_porosity, "the layer's own porosity 1 - rho_layer / rho_solid"),
             "tap": (mat.porosity, "the tap-density porosity of METHOD 1.3 (the calibration's bed)")}
-    return [(n, *what[n]) for n in VARIANTS[sec.porosity]], ho.model_dump()
+    return [(n, *what[n]) for n in VARIANTS[case.sintering.porosity]], ho.model_dump()
 
 
 def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dict], root, progress: bool,
-                    notes: list[str]) -> dict:
+                    notes: list[str], reference=(None, None)) -> dict:
     """Stage 2 of a study on stage 1's result: the sweeps on the optimal layer (one per porosity
     variant), the mapped layers, and the recipe (searched over stage 1's other acceptable layers
     when the optimal one has none).  Returns the study document's stage-2 keys."""
@@ -255,7 +274,7 @@ def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dic
         notes.append(f"No acceptable layer: {win1.reason}. The sintering stage ran at the fallback "
                      f"thickness {t_opt} mm with the tap-density porosity.")
         pf = None
-    variants, handoff = _variants(case, mat, pf)
+    variants, handoff = _variants(case, mat, pf, reference)
     stage2 = {}
     for name, porosity, why in variants:
         same = next((k for k, v in stage2.items() if abs(v["porosity"] - porosity) < 1e-12), None)
@@ -269,13 +288,13 @@ def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dic
                         **_sinter_or_report(mat, case, s, inside(root, f"sintering_{name}"), progress, None, None)}
         if "error" in stage2[name]:
             notes.append(f"Sintering ({name} porosity {porosity:.3f}): {stage2[name]['error']}")
-    recipe = _recipe(case, mat, win1, stage2, variants[0][0], t_opt, root, progress)
+    recipe = _recipe(case, mat, win1, stage2, variants[0][0], t_opt, root, progress, reference)
     dependence = (_speed_dependence(case, mat, recipe, stage2, root, progress, notes)
                   if case.sintering.speed_dependence else None)
     recipe = with_speed_dependence(recipe, dependence)
     hetero = {}
     if case.sintering.heterogeneous:
-        hetero = _heterogeneous_stage(case, mat, rows1, win1, root, progress, notes)
+        hetero = _heterogeneous_stage(case, mat, rows1, win1, root, progress, notes, reference)
     return {"layer_thickness_mm": t_opt, "packing_fraction": pf, "handoff": handoff, "sintering": stage2,
             "recipe": recipe.model_dump(), "speed_dependence": dependence, "heterogeneous": hetero}
 
@@ -299,7 +318,7 @@ def _speed_dependence(case: StudyCase, mat, recipe: Recipe, stage2: dict, root, 
 
 
 def _recipe(case: StudyCase, mat, win1: SpreadingWindow, stage2: dict, bed: str, t_opt: float, root,
-            progress: bool) -> Recipe:
+            progress: bool, reference=(None, None)) -> Recipe:
     """The recipe from the default bed of the optimal layer, else the nearest printable layer."""
     layers = candidate_layers(win1, case.sintering.fallback_layer_thickness_mm)
     first = stage2[bed]
@@ -312,7 +331,7 @@ def _recipe(case: StudyCase, mat, win1: SpreadingWindow, stage2: dict, bed: str,
     for layer in layers[1:]:
         t = layer.layer_thickness_mm
         pf = layer.packing_fraction
-        porosity = (_variants(case, mat, pf)[0][0][1]) if pf is not None else mat.porosity
+        porosity = (_variants(case, mat, pf, reference)[0][0][1]) if pf is not None else mat.porosity
         twin = next((x for x in tried if abs(x["layer_thickness_mm"] - t) < 1e-9
                      and abs(x.get("porosity", -1.0) - porosity) < SAME_POROSITY), None)
         if twin is not None:   # the same thickness at (nearly) the same porosity: the same outcome
@@ -401,7 +420,7 @@ def _sinter_or_report(mat, case: StudyCase, settings, out_dir, progress, layer_s
         return {"error": str(exc), "rows": read_csv(csv, ["power_W", "speed_mm_s"]) if csv.is_file() else []}
 
 
-def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes) -> dict:
+def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes, reference=(None, None)) -> dict:
     """Sinter sweeps on the mapped spread layers (optimal and poor), each with its own window."""
     out = {}
     sm = None if case.sintering.smoothing_mm is None else case.sintering.smoothing_mm * 1e-3
@@ -411,8 +430,7 @@ def _heterogeneous_stage(case: StudyCase, mat, rows, win1, root, progress, notes
                  "packing_fraction": r["packing_fraction"], "density_mean_g_cm3": r["density_mean_g_cm3"],
                  "density_sd_g_cm3": r["density_sd_g_cm3"], "state": str(state)}
         # the layer's own mean, handed over as the optimal layer is: only heterogeneity differs
-        ho = hand_off(mat, float(r["packing_fraction"]) * mat.solid.density_kg_m3,
-                      case.sintering.reference_density_kg_m3, case.sintering.reference_density_source)
+        ho = hand_off(mat, float(r["packing_fraction"]) * mat.solid.density_kg_m3, *reference)
         porosity, scale = ho.effective_porosity, ho.solid_fraction_scale
         s = SinteringSettings(layer_thickness_m=r["layer_thickness_mm"] * 1e-3, mesh=case.sintering.mesh,
                            porosity=porosity, haz_outer_C=case.sintering.haz_outer_C)
