@@ -66,11 +66,10 @@ def claim_out_dir(path, chash: str, *, overwrite: bool = False, results: Sequenc
     old, found = _refuse_other_case(root, path, chash, overwrite, results)
     if old is not None and old.get("case_hash") == chash:
         return root, True
-    if old is not None or found:
-        if old is not None:
-            _clear(root, keep)
-        for q in found:
-            _remove(q)
+    if old is not None:
+        _clear(root, keep)
+    for q in found if old is None else ():
+        _remove_unless_kept(q, keep)
     write_json(root / RUN_MARKER, {"case_hash": chash, "command": command})
     return root, False
 
@@ -112,13 +111,18 @@ def _read_marker(marker: Path) -> dict | None:
 def _clear(folder: Path, keep: Sequence[str]) -> None:
     """Remove everything in folder but the `keep` paths (fnmatch patterns, "a/b" descends)."""
     for entry in folder.iterdir():
-        mine = [k.split("/", 1) for k in keep if fnmatch.fnmatch(entry.name, k.split("/", 1)[0])]
-        if any(len(k) == 1 for k in mine):
-            continue
-        if mine and entry.is_dir() and not entry.is_symlink():
-            _clear(entry, [k[1] for k in mine])
-        else:
-            _remove(entry)
+        _remove_unless_kept(entry, keep)
+
+
+def _remove_unless_kept(entry: Path, keep: Sequence[str]) -> None:
+    """Remove entry (a child of the folder `keep` is relative to) but the kept paths in it."""
+    mine = [k.split("/", 1) for k in keep if fnmatch.fnmatch(entry.name, k.split("/", 1)[0])]
+    if any(len(k) == 1 for k in mine):
+        return
+    if mine and entry.is_dir() and not entry.is_symlink():
+        _clear(entry, [k[1] for k in mine])
+    else:
+        _remove(entry)
 
 
 def _remove(p: Path) -> None:

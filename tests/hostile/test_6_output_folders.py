@@ -63,23 +63,41 @@ def test_overwrite_of_an_unmarked_folder_removes_only_results(tmp_path):
     assert not same and not (out / "window.json").exists() and (out / "my_notes.txt").exists()
 
 
-def test_same_case_resumes_and_overwrite_keeps_the_stores(tmp_path):
-    out = tmp_path / "study"
-    root, same = claim_out_dir(out, "aaaa", results=("study.json",))
-    assert not same and (out / RUN_MARKER).exists()
-    for f in ("study.json", "spreading/spreading.csv", "spreading/points/p.json", "spreading/runs/r1/layer.npz",
-              "sintering_tap/window.json", "sintering_tap/points/t.json", "sintering_measured/melt_pools.csv"):
+STORES = ["sintering_tap/points/t.json", "spreading/points/p.json", "spreading/runs/r1/layer.npz"]
+
+
+def _study_folder(out):
+    for f in ("study.json", "spreading/spreading.csv", "sintering_tap/window.json",
+              "sintering_measured/melt_pools.csv", *STORES):
         (out / f).parent.mkdir(parents=True, exist_ok=True)
         (out / f).write_text("x")
-    assert claim_out_dir(out, "aaaa", results=("study.json",))[1]        # the same case: taken as it is
+
+
+def test_same_case_resumes_and_overwrite_keeps_the_stores(tmp_path):
+    """With the study's own results and stores (its stage folders are results too)."""
+    from pbfwindow.study.study import STUDY_KEEP, STUDY_RESULTS
+    out = tmp_path / "study"
+    root, same = claim_out_dir(out, "aaaa", results=STUDY_RESULTS)
+    assert not same and (out / RUN_MARKER).exists()
+    _study_folder(out)
+    assert claim_out_dir(out, "aaaa", results=STUDY_RESULTS)[1]        # the same case: taken as it is
     assert (out / "study.json").exists()
     with pytest.raises(InputError, match="another case"):
-        claim_out_dir(out, "bbbb", results=("study.json",))
-    claim_out_dir(out, "bbbb", overwrite=True, results=("study.json",),
-                  keep=("spreading/points", "spreading/runs", "sintering_*/points"))
+        claim_out_dir(out, "bbbb", results=STUDY_RESULTS)
+    claim_out_dir(out, "bbbb", overwrite=True, results=STUDY_RESULTS, keep=STUDY_KEEP)
     left = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
-    assert left == [RUN_MARKER, "sintering_tap/points/t.json", "spreading/points/p.json",
-                    "spreading/runs/r1/layer.npz"]
+    assert left == sorted([RUN_MARKER, *STORES])
+
+
+def test_overwrite_of_an_unmarked_study_folder_keeps_the_stores(tmp_path):
+    """An older version's folder (no marker): its results go, the stores in them stay."""
+    from pbfwindow.study.study import STUDY_KEEP, STUDY_RESULTS
+    out = tmp_path / "study"
+    _study_folder(out)
+    (out / "my_notes.txt").write_text("mine")
+    claim_out_dir(out, "bbbb", overwrite=True, results=STUDY_RESULTS, keep=STUDY_KEEP)
+    left = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert left == sorted([RUN_MARKER, "my_notes.txt", *STORES])
 
 
 def test_interrupted_other_case_leaves_no_old_layer(tmp_path, refused, monkeypatch):
