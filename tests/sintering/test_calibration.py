@@ -8,7 +8,8 @@ import pytest
 from pbfwindow.errors import InputError
 from pbfwindow.materials import load_material
 from pbfwindow.sintering import track as track_mod
-from pbfwindow.sintering.calibration import apply_calibration, calibrate, read_reference, residual_table
+from pbfwindow.sintering.calibration import (GOAL_SCALES, apply_calibration, calibrate, read_reference,
+                                             residual_table)
 from pbfwindow.sintering.track import (SinteringSettings, beam_of, calibration_warnings, run_sinter,
                                        simulate_track)
 
@@ -63,6 +64,25 @@ def test_recovers_beta_spot_radius_and_absorptivity(synthetic):
     assert all(0 <= v < 0.05 for v in cal.relative_sd.values())
     json.dumps(cal.model_dump())
     assert residual_table(cal).count("\n") == 2 + 3
+
+
+def test_residual_scales_keep_an_unreachable_width_off_depth_and_rise(synthetic):
+    """Widths no Gaussian source gives (the first pool 10 % wider, the last 10 % narrower at the
+    same depth): with the residuals in units of their goals, depth and peak rise stay nearer
+    their data than when the three weigh alike (the default)."""
+    rows = [dict(r) for r in synthetic]
+    rows[0]["width_mm"] *= 1.10
+    rows[2]["width_mm"] *= 0.90
+    alike = calibrate(rows, "peek", settings=SETTINGS, xtol=1e-4, fit_haz_outer=False, passes=1)
+    scaled = calibrate(rows, "peek", settings=SETTINGS, xtol=1e-4, fit_haz_outer=False, passes=1,
+                       residual_scales=GOAL_SCALES)
+    assert scaled.residual_scales == GOAL_SCALES and alike.residual_scales["width"] == 1.0
+    for k in ("depth", "peak_rise"):
+        assert scaled.max_abs_residual[k] < 0.7 * alike.max_abs_residual[k], (k, scaled.max_abs_residual,
+                                                                              alike.max_abs_residual)
+    assert scaled.max_abs_residual["width"] < 0.15      # the width misfit stays where the rows put it
+    with pytest.raises(InputError, match="residual_scales"):
+        calibrate(rows, "peek", settings=SETTINGS, residual_scales={"width": 0.1})
 
 
 def test_absorptivity_above_one_is_warned():

@@ -6,7 +6,12 @@ E_P keeps the nominal Phi) and the absorptivity A.  `fit` names the ones fitted;
 others stay at their start values.
 
 Least squares on relative residuals of width, depth and peak temperature RISE above
-the preheat (so that the three figures weigh alike).  The HAZ does not enter that fit:
+the preheat, each over a scale (`residual_scales`; alike by default, so that the three
+figures weigh alike).  `GOAL_SCALES` puts each in units of what can be asked of it:
+3 % in depth, 5 % in the rise, and for the width the floor a Gaussian source leaves
+(its pools form adiabatically, so w^2 / d = 2 r^2 beta whatever beta, r and A are,
+while the reference rows' w^2 / d spans 0.86-1.36 mm: about +-11 % in w at equal d,
+docs/thermal.md), so that the width's irreducible misfit pulls less on the other two.  The HAZ does not enter that fit:
 it depends on the outer threshold each source chose, which no source states.  With
 reference HAZ values, that threshold (between the preheat and the melt end) is fitted
 afterwards, alone, to the relative HAZ residuals on the fitted optics (`fit_haz_outer`):
@@ -26,10 +31,12 @@ a definition of the HAZ that matches the reference's, which moves nothing else.
 
 from __future__ import annotations
 
+import math
 import warnings
+from collections.abc import Mapping
 
 import numpy as np
-from pydantic import ConfigDict
+from pydantic import ConfigDict, Field
 from scipy.optimize import least_squares
 
 from ..errors import InputError
@@ -106,6 +113,7 @@ class Calibration(Record):
     haz_outer_sd_K: Number(ge=0, optional=True) = None
     rms_relative_residual: Number(ge=0)
     max_abs_residual: dict[str, float]       # width, depth, peak_rise, haz (when the rows have it)
+    residual_scales: dict[str, float] = Field(default_factory=lambda: dict(EQUAL_SCALES))  # of the fit
     model_evaluations: int
     mesh_m: tuple[float, float, float]
     reference_porosity: Number(ge=0, lt=1)
@@ -113,6 +121,11 @@ class Calibration(Record):
     settings: dict
     rows: list[CalibrationRow]
     warning: str = ""
+
+
+#: the scales of the fitted relative residuals: alike (the default), or in units of their goals
+EQUAL_SCALES = {"width": 1.0, "depth": 1.0, "peak_rise": 1.0}
+GOAL_SCALES = {"width": 0.11, "depth": 0.03, "peak_rise": 0.05}
 
 
 def _check_fit(fit) -> tuple[str, ...]:
@@ -127,14 +140,17 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
               fit=("attenuation", "spot_radius", "absorptivity"),
               settings: SinteringSettings | None = None, beta0_per_m: float = 8000.0,
               spot_radius_factor0: float = 1.0, absorptivity0: float = 1.0, xtol: float = 1e-6,
-              passes: int = 2, fit_haz_outer: bool | None = None) -> Calibration:
+              passes: int = 2, fit_haz_outer: bool | None = None,
+              residual_scales: dict[str, float] | None = None) -> Calibration:
     """Fit the parameters named in `fit` to reference rows (see the module doc).
 
     xtol: the relative tolerance on the parameters; passes: fit passes, each on the
     mesh layout of its start point (see the module doc); fit_haz_outer: also fit the HAZ
-    outer threshold (None: when every row has a haz_mm)."""
+    outer threshold (None: when every row has a haz_mm); residual_scales: width, depth and
+    peak_rise scales of the fit (None: EQUAL_SCALES; GOAL_SCALES, see the module doc)."""
     material = load_material(material) if isinstance(material, str) else material
     fit = _check_fit(fit)
+    scales = _check_scales(EQUAL_SCALES if residual_scales is None else residual_scales)
     s = settings or SinteringSettings()
     preheat = material.powder.preheat_C if s.preheat_C is None else s.preheat_C
     props = BedProperties.from_material(material, porosity=s.porosity)
@@ -169,7 +185,7 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
     hi = np.log([BOUNDS[k][1] for k in fit])
     for _ in range(max(1, int(passes))):
         layout = layout_of(values(x))
-        sol = least_squares(lambda xx: _residuals(model(values(xx), layout)), x, bounds=(lo, hi),
+        sol = least_squares(lambda xx: _residuals(model(values(xx), layout), scales), x, bounds=(lo, hi),
                             x_scale=1.0, diff_step=1e-3, xtol=xtol, ftol=1e-3 * xtol ** 2)
         x = sol.x
     p = values(x)
@@ -180,7 +196,7 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
                                           props=props)
         s = s.model_copy(update={"haz_outer_C": haz_T})
     rows = model(p, None)          # the residuals on the mesh `sinter` builds for these optics
-    res = _residuals(rows)
+    res = _residuals(rows, EQUAL_SCALES)
     m, n = len(res), len(fit)
     J = sol.jac
     s2 = float(np.sum(sol.fun ** 2)) / max(m - n, 1)
@@ -207,7 +223,7 @@ def calibrate(reference: list[dict], material: Material | str = "peek", *,
         fitted=names, relative_sd={k: float(v) for k, v in zip(names, sd)},
         correlation=[[float(c) for c in row] for row in np.nan_to_num(corr, nan=0.0)],
         rms_relative_residual=float(np.sqrt(np.mean(res ** 2))), max_abs_residual=worst,
-        haz_outer_C=haz_T, haz_outer_sd_K=haz_sd,
+        haz_outer_C=haz_T, haz_outer_sd_K=haz_sd, residual_scales=scales,
         model_evaluations=evals[0], mesh_m=tuple(s.mesh), reference_porosity=props.porosity,
         layer_thickness_m=s.layer_thickness_m, settings=s.model_dump(), rows=rows, warning=warn)
 
@@ -262,9 +278,17 @@ def fit_haz_threshold(reference: list[dict], material: Material, settings: Sinte
     return float(sol.x[0]), sd
 
 
-def _residuals(rows: list[CalibrationRow]) -> np.ndarray:
-    """The fitted residuals: relative width, depth and peak rise of every row."""
-    return np.concatenate([[r.width_rel_error, r.depth_rel_error, r.peak_rise_rel_error] for r in rows])
+def _check_scales(scales) -> dict[str, float]:
+    if not isinstance(scales, Mapping) or set(scales) != set(EQUAL_SCALES) or \
+            not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in scales.values()):
+        raise InputError("residual_scales", scales, f"must give a finite scale > 0 for each of {list(EQUAL_SCALES)}")
+    return {k: float(scales[k]) for k in EQUAL_SCALES}
+
+
+def _residuals(rows: list[CalibrationRow], scales: dict[str, float]) -> np.ndarray:
+    """The fitted residuals: relative width, depth and peak rise of every row, each over its scale."""
+    return np.concatenate([[r.width_rel_error / scales["width"], r.depth_rel_error / scales["depth"],
+                            r.peak_rise_rel_error / scales["peak_rise"]] for r in rows])
 
 
 def max_abs_residuals(rows: list[CalibrationRow]) -> dict[str, float]:

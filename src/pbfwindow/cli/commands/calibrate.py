@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import argparse
+
 from ...io import case_hash, claim_out_dir, inside, read_json, write_json
 from ...materials import load_material
 from ...schema import arg_number
-from ...sintering.calibration import (PARAMETERS, apply_calibration, calibrate, compare_with_reference,
-                                      max_abs_residuals, read_reference, residual_table)
+from ...sintering.calibration import (EQUAL_SCALES, GOAL_SCALES, PARAMETERS, apply_calibration, calibrate,
+                                      compare_with_reference, max_abs_residuals, read_reference, residual_table)
 from ...sintering.track import DEFAULT_MESH, SinteringSettings
 from ._common import add_material
 
@@ -23,6 +25,9 @@ def add_arguments(p):
                    help=f"comma-separated parameters to fit among {','.join(PARAMETERS)} (default all)")
     p.add_argument("--fit-absorptivity", action="store_true",
                    help="shorthand for --fit attenuation,absorptivity (the former beta + A fit)")
+    p.add_argument("--residual-scales", type=_scales, default=None, metavar="W,D,T",
+                   help="scales of the width, depth and peak-rise residuals in the fit (default 1,1,1: "
+                        "alike; " + ",".join(f"{v:g}" for v in GOAL_SCALES.values()) + ": in units of their goals)")
     p.add_argument("--layer-thickness-mm", type=arg_number(gt=0, le=5.0), default=0.13)
     p.add_argument("--porosity", type=arg_number(ge=0, lt=1), default=None,
                    help="the reference bed's porosity (default: from the material's tap density)")
@@ -45,10 +50,10 @@ def run(args) -> int:
         f.strip() for f in args.fit.split(",") if f.strip())
     # --out is checked (and owned) before the fit, which takes minutes
     chash = case_hash({"reference": ref, "material": load_material(args.material), "settings": s,
-                       "fit": list(fit)})
+                       "fit": list(fit), "residual_scales": args.residual_scales})
     root, _ = claim_out_dir(args.out, chash, overwrite=args.overwrite, results=("calibration.json",),
                             command="calibrate")
-    cal = calibrate(ref, args.material, fit=fit, settings=s)
+    cal = calibrate(ref, args.material, fit=fit, settings=s, residual_scales=args.residual_scales)
     path = write_json(inside(root, "calibration.json"), cal.model_dump())
     sd = cal.relative_sd
     pm = lambda k: f" ± {100 * sd[k]:.1f} %" if k in sd else " (fixed)"  # noqa: E731
@@ -65,6 +70,14 @@ def run(args) -> int:
         print("warning:", cal.warning)
     print(f"written: {path}")
     return 0
+
+
+def _scales(text: str) -> dict[str, float]:
+    """W,D,T: three positive finite numbers (argparse type)."""
+    parts = [arg_number(gt=0, le=100.0)(v) for v in text.split(",")]
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r} must be three numbers W,D,T")
+    return dict(zip(EQUAL_SCALES, parts))
 
 
 def _evaluate(args, ref, s) -> int:

@@ -46,4 +46,9 @@ def run(args) -> int:
     study = run_study(case, args.out, workers=args.workers, progress=not args.quiet, overwrite=args.overwrite)
     print(f"study finished in {study['wall_s']:.0f} s")
     print_study(study)
+    if study["packing_fraction"] is None:
+        why = study["spreading"]["window"].get("reason") or "every layer failed a criterion"
+        print(f"The demo's reduced bed ({sp.case['bed_length_m'] * 1e3:g} x {sp.case['bed_width_m'] * 1e3:g} mm, "
+              f"{sp.seeds} seed per thickness) gave no acceptable layer ({why}); for a layer window to trust run "
+              "`pbfwindow study --workers 2` (the METHOD design, 3 seeds on the study bed, about 25 min on 2 cores).")
     return 0

@@ -48,8 +48,12 @@ def run(args) -> int:
 
 
 def print_study(study):
-    print(f"optimal layer thickness {study['layer_thickness_mm']} mm, packing fraction "
-          f"{study['packing_fraction']}")
+    t, pf = study["layer_thickness_mm"], study["packing_fraction"]
+    if pf is None:
+        print(f"no acceptable layer in stage 1: stage 2 ran at the fallback thickness {t:g} mm "
+              "on the tap-density powder")
+    else:
+        print(f"optimal layer thickness {t:g} mm, packing fraction {pf:.3f}")
     for name, s2 in study["sintering"].items():
         print(f"--- sintering with {name} porosity {s2['porosity']:.3f}")
         if "window" in s2:
