@@ -51,13 +51,13 @@ def test_demo_case_is_a_real_reduced_study():
     thicknesses with a dosed pile, then sintering, with the mapped layers."""
     from pbfwindow.cli.commands.demo import demo_case
     from pbfwindow.spreading.dem import SpreadCase
-    from pbfwindow.spreading.study import design_points
+    from pbfwindow.spreading.study import design_points, study_cases
     case = demo_case()
     assert case.material == "peek" and case.sintering.heterogeneous
     pts = design_points(case.spreading.design, case.spreading.speeds_m_s, case.spreading.thicknesses_mm)
     assert len(pts) >= 3 and len({t for _, t in pts}) == len(pts)
-    c = SpreadCase.build(**case.spreading.case, layer_thickness_m=pts[0][1] * 1e-3)
-    assert c.dose_factor is not None and c.bed_length_m >= 0.5e-3
+    c = SpreadCase.build(**study_cases(case.material, pts[:1], 1, case.spreading.case)[0])
+    assert c.dose_factor is not None and c.bed_length_m >= 1.2e-3 and c.bed_width_m >= 0.3e-3   # the study bed
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -43,7 +43,8 @@ def plot_density_trends(points: list[dict], x: str, path) -> str:
                 axes[i, j].errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=lab)
         axes[0, j].set_title(mat)
         axes[1, j].set_xlabel("roller speed (m/s)" if x == "speed_m_s" else "layer thickness (mm)")
-        axes[0, j].legend(fontsize=7)
+        if axes[0, j].get_legend_handles_labels()[0]:
+            axes[0, j].legend(fontsize=7)
     axes[0, 0].set_ylabel("layer density, mean of Ω1–Ω9 (g/cm³)")
     axes[1, 0].set_ylabel("density SD over Ω1–Ω9 (g/cm³)")
     fig.suptitle("Layer density against " + ("speed" if x == "speed_m_s" else "thickness")

@@ -6,6 +6,7 @@ from importlib import resources
 
 from ...schema import arg_int
 from ...sintering.track import run_sinter
+from ...spreading.study import STUDY_BED
 from ...study.study import StudyCase, run_study
 from ._common import WORKERS_MAX, print_window
 from .study import print_study
@@ -41,14 +42,15 @@ def run(args) -> int:
         return 0
     case = demo_case()
     sp = case.spreading
-    print(f"PEEK demo study: spreading t = {sp.thicknesses_mm} mm at 0.2 m/s on a "
-          f"{sp.case['bed_length_m'] * 1e3:g} x {sp.case['bed_width_m'] * 1e3:g} mm bed, then sintering")
+    bed = {**STUDY_BED, **sp.case}
+    bed_mm = f"{bed['bed_length_m'] * 1e3:g} x {bed['bed_width_m'] * 1e3:g} mm"
+    print(f"PEEK demo study: spreading t = {sp.thicknesses_mm} mm at 0.2 m/s on a {bed_mm} bed, then sintering")
     study = run_study(case, args.out, workers=args.workers, progress=not args.quiet, overwrite=args.overwrite)
     print(f"study finished in {study['wall_s']:.0f} s")
     print_study(study)
     if study["packing_fraction"] is None:
         why = study["spreading"]["window"].get("reason") or "every layer failed a criterion"
-        print(f"The demo's reduced bed ({sp.case['bed_length_m'] * 1e3:g} x {sp.case['bed_width_m'] * 1e3:g} mm, "
-              f"{sp.seeds} seed per thickness) gave no acceptable layer ({why}); for a layer window to trust run "
+        print(f"The demo ({bed_mm} bed, {sp.seeds} seed per thickness) gave no acceptable layer ({why}); "
+              "for a layer window to trust run "
               "`pbfwindow study --workers 2` (the METHOD design, 3 seeds on the study bed, about 25 min on 2 cores).")
     return 0
