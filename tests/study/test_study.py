@@ -96,7 +96,11 @@ def test_study_heterogeneous_layers_side_by_side(tmp_path, coarse_material, tiny
     assert (het["poor"]["layer"]["speed_m_s"], het["poor"]["layer"]["layer_thickness_mm"]) == (0.4, 0.15)
     assert het["poor"]["layer"]["seed"] == 0
     for h in het.values():
-        assert h["porosity"] == pytest.approx(1 - h["layer"]["packing_fraction"])
+        # handed over as the optimal layer is: relative to stage 1's rho_bulk,DEM (450 kg/m3 here)
+        ho = h["handoff"]
+        assert ho["reference_density_kg_m3"] == pytest.approx(450.0)
+        assert h["porosity"] == pytest.approx(
+            1 - h["layer"]["packing_fraction"] * 1300.0 / 450.0 * (1 - ho["reference_porosity"]))
         assert len(h["rows"]) == 10 and "depth_sd_mm" in h["rows"][0]
         assert 0.0 <= h["along_track_variation"]["mean_lack_of_fusion_fraction"] <= 1.0
         assert "window" in h and "error" not in h          # this tiny case has a window on both layers
