@@ -66,10 +66,11 @@ def claim_out_dir(path, chash: str, *, overwrite: bool = False, results: Sequenc
     old, found = _refuse_other_case(root, path, chash, overwrite, results)
     if old is not None and old.get("case_hash") == chash:
         return root, True
-    if old is not None:
+    if old is not None:            # a marked folder: everything but the kept paths
         _clear(root, keep)
-    for q in found if old is None else ():
-        _remove_unless_kept(q, keep)
+    else:                          # an unmarked one: only its results (their kept paths stay)
+        for q in found:
+            _remove_unless_kept(q, keep)
     write_json(root / RUN_MARKER, {"case_hash": chash, "command": command})
     return root, False
 

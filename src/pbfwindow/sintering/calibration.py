@@ -11,9 +11,9 @@ figures weigh alike).  `GOAL_SCALES` puts each in units of what can be asked of 
 3 % in depth, 5 % in the rise, and for the width the floor a Gaussian source leaves
 (its pools form adiabatically, so w^2 / d = 2 r^2 beta whatever beta, r and A are,
 while the reference rows' w^2 / d spans 0.86-1.36 mm: about +-11 % in w at equal d,
-docs/thermal.md), so that the width's irreducible misfit pulls less on the other two.  The HAZ does not enter that fit:
-it depends on the outer threshold each source chose, which no source states.  With
-reference HAZ values, that threshold (between the preheat and the melt end) is fitted
+docs/thermal.md), so that the width's irreducible misfit pulls less on the other two.
+The HAZ does not enter that fit: it depends on the outer threshold each source chose,
+which no source states.  With reference HAZ values, that threshold (between the preheat and the melt end) is fitted
 afterwards, alone, to the relative HAZ residuals on the fitted optics (`fit_haz_outer`):
 a definition of the HAZ that matches the reference's, which moves nothing else.
 
@@ -31,9 +31,7 @@ a definition of the HAZ that matches the reference's, which moves nothing else.
 
 from __future__ import annotations
 
-import math
 import warnings
-from collections.abc import Mapping
 
 import numpy as np
 from pydantic import ConfigDict, Field
@@ -278,11 +276,16 @@ def fit_haz_threshold(reference: list[dict], material: Material, settings: Sinte
     return float(sol.x[0]), sd
 
 
+class ResidualScales(Record):
+    """The scale of each fitted relative residual (see the module doc)."""
+
+    width: Number(gt=0)
+    depth: Number(gt=0)
+    peak_rise: Number(gt=0)
+
+
 def _check_scales(scales) -> dict[str, float]:
-    if not isinstance(scales, Mapping) or set(scales) != set(EQUAL_SCALES) or \
-            not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in scales.values()):
-        raise InputError("residual_scales", scales, f"must give a finite scale > 0 for each of {list(EQUAL_SCALES)}")
-    return {k: float(scales[k]) for k in EQUAL_SCALES}
+    return ResidualScales.model_validate(scales, where="residual_scales.").model_dump()
 
 
 def _residuals(rows: list[CalibrationRow], scales: dict[str, float]) -> np.ndarray:

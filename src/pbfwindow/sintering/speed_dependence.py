@@ -28,7 +28,7 @@ from .window import LaserWindow, derive_window, fit_melt_pools, fit_value
 BEYOND_UPPER = 1.15   # the extra energy density past the upper edge, so the per-speed fit brackets it
 
 
-class SpreadRow(Record):
+class EdgeAtTwoSpeeds(Record):
     """One boundary energy density at the two speeds: the melt pool at each and the change between them."""
 
     edge: str
@@ -57,7 +57,7 @@ class SpeedWindow(Record):
 class SpeedDependence(Record):
     """The change at equal E_P, the E_P fits' residual it is judged against, and the (v, P) window."""
 
-    rows: list[SpreadRow]
+    rows: list[EdgeAtTwoSpeeds]
     depth_fit_rms_rel: Number(ge=0)
     peak_temperature_fit_rms_K: Number(ge=0)
     exceeds_fit_residual: bool
@@ -105,12 +105,12 @@ def speed_dependence(material: Material | str, window: LaserWindow, sweep_rows: 
     rows = []
     for name, e in edges.items():
         a, c = at(e, v_slow), at(e, v_fast)
-        rows.append(SpreadRow(edge=name, energy_density_J_mm2=e, speed_slow_mm_s=v_slow, speed_fast_mm_s=v_fast,
-                              depth_slow_mm=a.depth_mm, depth_fast_mm=c.depth_mm,
-                              peak_temperature_slow_C=a.peak_temperature_C,
-                              peak_temperature_fast_C=c.peak_temperature_C,
-                              depth_change_rel=(c.depth_mm - a.depth_mm) / fit_value(fd, e),
-                              peak_temperature_change_K=c.peak_temperature_C - a.peak_temperature_C))
+        rows.append(EdgeAtTwoSpeeds(edge=name, energy_density_J_mm2=e, speed_slow_mm_s=v_slow, speed_fast_mm_s=v_fast,
+                                    depth_slow_mm=a.depth_mm, depth_fast_mm=c.depth_mm,
+                                    peak_temperature_slow_C=a.peak_temperature_C,
+                                    peak_temperature_fast_C=c.peak_temperature_C,
+                                    depth_change_rel=(c.depth_mm - a.depth_mm) / fit_value(fd, e),
+                                    peak_temperature_change_K=c.peak_temperature_C - a.peak_temperature_C))
     rms_d, rms_T = _fit_rms(sweep_rows, window)
     exceeds = any(abs(r.depth_change_rel) > rms_d or abs(r.peak_temperature_change_K) > rms_T for r in rows)
     pv = [_window_at_speed(v, [r for r in tracks if abs(r.speed_mm_s - v) <= 1e-6 * v], window, phi)
