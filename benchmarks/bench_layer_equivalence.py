@@ -12,7 +12,7 @@ mean ± 95 % Student-t half-width, with the moving sphere-steps and wall time:
 
 --point t_mm,u_m_s (default 0.12,0.2), --seeds N (default 3), --workers W (default 2, one
 numba thread each), --out DIR (runs are kept there and reused: an interrupted benchmark
-resumes). Writes DIR/equivalence.json.
+resumes, and a run folder of the same case under another variant's name is reused). Writes DIR/equivalence.json.
 """
 
 from __future__ import annotations
@@ -38,12 +38,17 @@ def _run(job: dict) -> dict:
     os.environ["NUMBA_NUM_THREADS"] = "1"
     from pbfwindow.spreading.dem import SpreadCase, spread
     from pbfwindow.spreading.study import study_cases, layer_metrics
+
+    def spread_case(j):
+        c = study_cases("peek", [(j["u"], j["t"])], 1, j["case"])[0]
+        return SpreadCase.build(**dict(c, seed=j["seed"]))
+
+    case = spread_case(job)
     done = Path(job["dir"]) / "result.json"
-    if done.is_file():
-        return json.loads(done.read_text())
-    c = study_cases("peek", [(job["u"], job["t"])], 1, job["case"])[0]
-    c["seed"] = job["seed"]
-    case = SpreadCase.build(**c)
+    if done.is_file():      # a finished run of the same case (under any variant's name) is reused
+        old = json.loads(done.read_text())
+        if spread_case(old) == case:
+            return dict(old, variant=job["variant"], case=job["case"], dir=job["dir"])
     t0 = time.perf_counter()
     res = spread(case, job["dir"], progress=False, overwrite=True)
     out = dict(job, wall_s=time.perf_counter() - t0, moving_sphere_steps=res.summary["moving_sphere_steps"],

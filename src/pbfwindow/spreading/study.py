@@ -45,10 +45,11 @@ DEFAULT_DOSE_FACTOR = 1.5
 STUDY_BED = {"bed_length_m": 1.2e-3, "bed_width_m": 0.3e-3, "settle_time_s": 0.5e-3,
              "final_settle_time_s": 0.1e-3, "snapshots": 0}
 #: the study's DEM shear modulus ceiling: a material whose [dem] modulus is higher runs the
-#: study at this one.  The layer converged in G (PEEK, t = 0.12 mm, u = 0.2 m/s, 3 seeds on
-#: the study bed: density 0.538 +- 0.018 g/cm3 at 3e7 Pa against 0.538 +- 0.004 at 1e8,
-#: packing 0.414 vs 0.414, Sq 32.4 vs 31.8 um, docs/dem.md), and dt ~ G^-1/2 makes it 1.8x cheaper
-STUDY_SHEAR_MODULUS_PA = 3e7
+#: study at this one.  The layer converged in G (PEEK, study bed, 3 seeds, docs/dem.md): at
+#: t 0.12 mm, u 0.2 m/s packing 0.413 / 0.413 / 0.414 at 1e7 / 3e7 / 1e8 Pa; at t 0.10 mm,
+#: u 0.5 m/s 0.421 +- 0.052 (1e7) vs 0.427 +- 0.028 (3e7); at t 0.15 mm, u 0.1 m/s 0.411 +- 0.026
+#: vs 0.411 +- 0.018; and dt ~ G^-1/2 makes 1e7 1.7x cheaper than 3e7
+STUDY_SHEAR_MODULUS_PA = 1e7
 #: blends: fibres coarse-grained 3x (docs/dem.md: a physical 30 wt% blend costs ~100x
 #: PEEK, c = 3 about 2x on the study bed); SpreadCase itself stays physical (c = 1)
 STUDY_FIBRE_COARSE_GRAIN = 3.0

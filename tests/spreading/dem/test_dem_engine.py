@@ -126,3 +126,46 @@ def test_one_step_chunks_rebuild_the_list(peek_table):
     np.testing.assert_allclose(b.bx, a.bx, rtol=1e-12, atol=1e-18)
     np.testing.assert_allclose(b.bv, a.bv, rtol=1e-9, atol=1e-15)
     assert b.rebuilds > 3
+
+
+def test_stocked_body_is_out_of_the_run_until_fed(peek_table):
+    """A body in stock neither moves nor touches anything, even parked inside another sphere;
+    fed, it falls under gravity from where it was put, and a checkpoint keeps the stock."""
+    r = 25e-6
+    pos = [[0.1e-3, 0.15e-3, r], [0.1e-3, 0.15e-3, r]]          # the stock overlaps sphere 0
+    d = Dem(pos, [r, r], 1300.0, [0, 0], peek_table, width_m=W, time_step_s=2e-8,
+            stock_key=[np.inf, 0.5])
+    assert d.bactive.tolist() == [1, 0] and len(d.nj) == 0      # no pair with the stock
+    d.run(2000)
+    assert np.array_equal(d.bx[1], [0.1e-3, 0.15e-3, r])       # held where it was parked
+    assert d.kinetic_energy() < 1e-20                           # nothing pushed sphere 0
+    with pytest.raises(ValueError):
+        d.feed(np.array([0]), np.zeros((1, 3)), np.zeros(3))   # only stock can be fed
+    e = Dem.from_arrays({k: np.copy(v) for k, v in d.state_arrays().items()})
+    assert np.array_equal(e.bstock, d.bstock) and e.stocked(1.0).tolist() == [1]
+    assert d.stocked(0.4).tolist() == []
+    z0 = 1e-3
+    assert d.feed(d.stocked(1.0), np.array([[0.3e-3, 0.15e-3, z0]]), np.zeros(3)) == 1
+    assert d.bactive[1] == 1 and np.isinf(d.bstock[1]) and np.array_equal(d.sx[1], d.bx[1])
+    n = 1000
+    d.run(n)              # free fall z0 - g t^2 / 2 (the first half-kick has no force yet)
+    t = n * d.dt
+    assert d.bx[1, 2] == pytest.approx(z0 - 0.5 * 9.81 * t * t, abs=9.81 * t * d.dt)
+    assert d.bx[1, 2] < z0 - 0.5 * 9.81 * t * (t - 2 * d.dt)
+
+
+def test_frozen_body_is_held_until_a_fast_neighbour_can_reach_it(peek_table):
+    """Frozen: no integration, even under gravity; a free body faster than the wake speed
+    within list range releases it, a slow one does not."""
+    r = 25e-6
+    pos = [[0.1e-3, 0.15e-3, 0.5e-3], [0.1e-3 + 2 * r + 1e-7, 0.15e-3, 0.5e-3]]
+    d = Dem(pos, [r, r], 1300.0, [0, 0], peek_table, width_m=W, time_step_s=2e-8,
+            walls=Walls(substrate=False))
+    assert d.freeze(np.array([True, False])) == 1
+    d.run(500)
+    assert np.array_equal(d.bx[0], pos[0])                      # held against gravity
+    assert d.wake(1e-2) == 0                                    # its neighbour falls slowly
+    d.set_body_velocity(v=np.array([[0.0, 0, 0], [-0.1, 0, 0]]))
+    assert d.wake(1e-2) == 1 and d.bfixed[0] == 0
+    d.run(2000)
+    assert d.bx[0, 2] < pos[0][2] and d.bv[0, 0] < 0            # released: falls and is pushed

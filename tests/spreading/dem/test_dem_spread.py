@@ -69,8 +69,10 @@ def test_same_seed_same_pile_and_other_seed_differs():
     assert a.n != c.n or not np.array_equal(a.position_m, c.position_m)
 
 
-def test_resume_continues_to_the_same_result(tmp_path):
+@pytest.mark.parametrize("steady_pile_m", [None, 0.1e-3])
+def test_resume_continues_to_the_same_result(tmp_path, steady_pile_m):
     kw = dict(bed_length_m=0.3e-3, particles=100, checkpoint_interval_steps=3000,
+              steady_pile_m=steady_pile_m,
               **{**SMALL, "settle_time_s": 0.05e-3, "final_settle_time_s": 0.02e-3})
     full = spread(SpreadCase.build(**kw), tmp_path / "a", progress=False)
     part = spread(SpreadCase.build(max_steps=10000, **kw), tmp_path / "b", progress=False)
@@ -154,6 +156,10 @@ def test_dose_factor_sizes_the_pile_to_the_layer():
     assert abs(ratios.mean() - 1.0) < 0.03 and _np.all(_np.abs(ratios - 1.0) < 0.2)
     with pytest.raises(InputError):
         SpreadCase.build(dose_factor=1.5, powder_mass_kg=1e-8)
+    # a steady pile is dosed on top: its heap holds the dose of steady_pile_m more travel
+    steady = SpreadCase.build(bed_length_m=1.0e-3, bed_width_m=0.3e-3, dose_factor=1.5,
+                              layer_thickness_m=0.1e-3, steady_pile_m=0.25e-3)
+    assert steady.dosed_mass_kg(rho_tap) == pytest.approx(1.25 * want1, rel=1e-12)
 
 
 def test_layers_spread_onto_layers(tmp_path):
@@ -178,3 +184,34 @@ def test_layers_spread_onto_layers(tmp_path):
     again = spread(case, tmp_path, resume=True, progress=False)
     assert (tmp_path / "layers/layer_01/layer.npz").stat().st_mtime_ns == mtime
     np.testing.assert_array_equal(again.layer.position_m, two.position_m)
+
+
+def test_steady_pile_pours_the_dose_as_the_roller_goes(tmp_path):
+    """The first heap holds steady_pile_m / (travel + steady_pile_m) of the powder (to one
+    body), the rest is due along the travel and poured ahead of the roller while it spreads,
+    and by the end every body is in the run: the same powder as one heap, none lost."""
+    import importlib
+    S = importlib.import_module("pbfwindow.spreading.dem.spread")
+    kw = dict(bed_length_m=0.6e-3, particles=300, layer_thickness_m=0.13e-3, **dict(SMALL, snapshots=0))
+    steady = SpreadCase.build(steady_pile_m=0.2e-3, **kw)
+    heap = S.build_setup(SpreadCase.build(**kw)).engine
+    setup = S.build_setup(steady)
+    e = setup.engine
+    mine = lambda eng: eng.bfixed == 0
+    assert mine(e).sum() == mine(heap).sum() == 300              # same powder, same bodies
+    assert np.array_equal(np.sort(e.bm[mine(e)]), np.sort(heap.bm[mine(heap)]))
+    first = mine(e) & (e.bactive != 0)
+    share = e.bm[first].sum() / e.bm[mine(e)].sum()
+    assert share == pytest.approx(0.2 / 0.8, abs=e.bm.max() / e.bm[mine(e)].sum() + 1e-12)
+    assert setup.pile_length < S.build_setup(SpreadCase.build(**kw)).pile_length
+    keys = np.sort(e.bstock[np.isfinite(e.bstock)])              # due along the travel
+    one_body = 0.6e-3 * e.bm.max() / e.bm[mine(e) & (e.bactive == 0)].sum()
+    assert 0.0 <= keys[0] < one_body and 0.6e-3 - one_body < keys[-1] < 0.6e-3
+    assert np.all(np.diff(keys) > 0)
+    res = spread(steady, tmp_path, progress=False)
+    assert res.summary["particles"] == 300 and res.summary["particles_lost"] == 0
+    assert (~res.layer.fixed).sum() == 300                       # every poured body is powder
+    assert np.all(res.layer.position_m[:, 2] < setup.roller_z)   # nothing left parked above
+    with pytest.raises(InputError, match="steady_pile_m"):
+        from pbfwindow.spreading.lammps.spread import spread_lammps
+        spread_lammps(steady, tmp_path / "lmp", write_only=True)

@@ -119,6 +119,17 @@ def test_settle_stage_keeps_roller_still(tmp_path, bed):
     assert text.index("run 300") < text.index("run 2000") and meta["final_step"] == 2300
 
 
+def test_ranks_are_balanced_by_particle_count(tmp_path, bed):
+    """The pile sits at one end of the bed: the deck cuts the ranks' domains by recursive
+    bisection of the particles (and rebalances as the pile moves), not into slabs of x."""
+    _, text, _ = _deck(tmp_path, bed, "2025-07-22")
+    lines = text.splitlines()
+    assert lines.index("comm_style tiled") < next(i for i, x in enumerate(lines) if x.startswith("read_data"))
+    assert "balance 1.1 rcb" in lines
+    assert any(x.startswith("fix bal all balance ") and x.endswith(" 1.1 rcb") for x in lines)
+    assert text.index("balance 1.1 rcb") < text.index("run 2000")
+
+
 def test_bad_input(tmp_path, bed):
     st, rx = bed
     mat = load_material("peek")

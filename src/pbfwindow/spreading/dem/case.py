@@ -54,6 +54,11 @@ class SpreadCase(BaseModel):
     freeze_lag_m: Number(gt=0, le=0.2, optional=True) = 0.3e-3
     freeze_speed_m_s: Number(gt=0, le=10.0) = 1e-3
     wake_speed_m_s: Number(gt=0, le=100.0) = 1e-2
+    # steady pile: the heap in front of the roller holds the dose of this much roller travel
+    # (extra powder, beyond the dose of the travel), and the travel's dose is poured onto it
+    # as the roller advances, so the heap keeps its size along the bed and does not grow
+    # with it; None: the whole dose is one heap before spreading
+    steady_pile_m: Number(gt=0, le=0.2, optional=True) = None
     # layers spread onto layers: after each pass the platform drops by the layer thickness
     # and the next pass spreads a fresh dose onto the previous layers (held, woken like
     # frozen bodies); the measured layer is the last one
@@ -94,9 +99,15 @@ class SpreadCase(BaseModel):
         """Distance the roller axis travels while spreading."""
         return self.spread_distance_m if self.spread_distance_m is not None else self.bed_length_m
 
+    @property
+    def dosed_travel_m(self) -> float:
+        """The travel the powder is dosed for: the roller's, plus the steady heap's."""
+        return self.travel_m + (self.steady_pile_m or 0.0)
+
     def dosed_mass_kg(self, tap_density_kg_m3: float) -> Optional[float]:
-        """Pile mass from the dose factor: dose x rho_tap x t x travel x width (None if unset)."""
+        """Powder mass from the dose factor: dose x rho_tap x t x dosed travel x width (None
+        if unset)."""
         if self.dose_factor is None:
             return None
-        return (self.dose_factor * tap_density_kg_m3 * self.layer_thickness_m * self.travel_m
+        return (self.dose_factor * tap_density_kg_m3 * self.layer_thickness_m * self.dosed_travel_m
                 * self.bed_width_m)

@@ -82,7 +82,7 @@ class Dem:
     def __init__(self, position_m, radius_m, density_kg_m3, species, par, *, width_m,
                  time_step_s, clump_id=None, fixed=None, velocity_m_s=None, walls=None,
                  skin_m=None, rolling_model=0, gravity=GRAVITY, domain=None,
-                 max_speed_m_s=20.0, max_overlap_ratio=0.5, time_s=0.0):
+                 max_speed_m_s=20.0, max_overlap_ratio=0.5, time_s=0.0, stock_key=None):
         pos = np.asarray(position_m, float).reshape(-1, 3)
         n = len(pos)
         rad = np.asarray(radius_m, float)
@@ -127,6 +127,13 @@ class Dem:
         self.bfixed = np.zeros(nb, np.int8)
         self.bactive = np.ones(nb, np.int8)
         self.bisclump = (np.diff(bs) > 1).astype(np.int8)
+        # bodies in stock (a finite key per sphere: the scenario's feed key) are out of the
+        # run, like lost ones (inactive), until `feed` places them; inf: in the run
+        self.bstock = np.full(nb, np.inf)
+        if stock_key is not None:
+            key = np.asarray(stock_key, float)[order]
+            self.bstock[:] = np.minimum.reduceat(key, bs[:-1]) if n else np.zeros(0)
+            self.bactive[np.isfinite(self.bstock)] = 0
         self.soff = np.zeros((n, 3))
         vs = vel[order]
         fs = fix[order]
@@ -312,6 +319,34 @@ class Dem:
         self.rebuild()
         return int(hit.sum())
 
+    def stocked(self, upto: float) -> np.ndarray:
+        """Bodies in stock whose feed key is below `upto`, in key order."""
+        b = np.flatnonzero(self.bstock < upto)
+        return b[np.argsort(self.bstock[b], kind="stable")]
+
+    def feed(self, bodies: np.ndarray, centre_m: np.ndarray, velocity_m_s) -> int:
+        """Bring stocked bodies into the run at body centres `centre_m` (n, 3), with
+        `velocity_m_s` (3,) and no spin; their orientation is the one they were made with.
+        The caller places them clear of the others (factory.deposit).  Returns how many."""
+        b = np.asarray(bodies, np.int64)
+        if len(b) == 0:
+            return 0
+        if not np.all(np.isfinite(self.bstock[b])):
+            raise ValueError("only bodies in stock can be fed")
+        self.bx[b] = centre_m
+        self.bx[b, 1] = wrap(self.bx[b, 1], self.width)
+        self.bv[b] = velocity_m_s
+        self.bL[b] = 0.0
+        self.bf[b] = 0.0
+        self.bt[b] = 0.0
+        self.bstock[b] = np.inf
+        self.bactive[b] = 1
+        s = np.flatnonzero(np.isin(self.sbody, b))
+        self.sx[s] = self.bx[self.sbody[s]] + self.sarm[s]
+        self.whist[s] = 0.0
+        self.rebuild()
+        return len(b)
+
     def _set_inverse_mass(self):
         held = self.bfixed[self.sbody] != 0
         smass = 4.0 / 3.0 * np.pi * self.srad**3 * self.srho
@@ -381,7 +416,7 @@ class Dem:
 
     # ------------------------------------------------------------------ restart
     _SAVE = ("order", "sx", "srad", "srho", "sspec", "scid", "sbody", "bs", "bm", "bx", "bv",
-             "bL", "bq", "bIp", "bfixed", "bactive", "bisclump", "soff", "bf", "bt", "sv", "sw", "svh", "swh",
+             "bL", "bq", "bIp", "bfixed", "bactive", "bstock", "bisclump", "soff", "bf", "bt", "sv", "sw", "svh", "swh",
              "sarm", "sinvm", "sinvI", "sf", "st", "whist", "par", "nstart", "nj", "hist",
              "tstart", "tslot", "sx0", "domain", "gravity")
 
@@ -402,6 +437,9 @@ class Dem:
     def from_arrays(cls, d: dict) -> "Dem":
         self = cls.__new__(cls)
         for k in cls._SAVE:
+            if k == "bstock" and k not in d:          # a checkpoint from before the stock
+                self.bstock = np.full(len(d["bm"]), np.inf)
+                continue
             setattr(self, k, np.array(d[k]))
         for k, typ in cls._SCALARS.items():
             setattr(self, k, typ(d[k]))

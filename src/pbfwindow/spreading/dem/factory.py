@@ -176,15 +176,16 @@ def _deposit(ex, er, boff, brad, bstart, cand, width, zfloor, roller, out_pos, s
 
 
 def deposit(bodies, x_range, width_m, rng, *, existing_pos=None, existing_rad=None,
-            candidates=8, z_floor=0.0, roller=None):
+            candidates=8, z_floor=0.0, roller=None, turn=True):
     """Drop bodies (list of (offsets (n,3), radii (n,))) into x_range x [0, width).
 
-    Each body gets a random horizontal orientation about z.  Returns sphere
+    Each body gets a random horizontal orientation about z (`turn`; else it keeps the
+    orientation of its offsets, which an engine body made with them needs).  Returns sphere
     positions (sum n, 3) in body order; NaN rows for bodies that found no place.
     `roller` = (radius, axis_x, axis_z) keeps bodies out of the roller.
     """
     nb = len(bodies)
-    ang = rng.uniform(0, 2 * np.pi, nb)
+    ang = rng.uniform(0, 2 * np.pi, nb) * (1.0 if turn else 0.0)
     offs, rads, start = [], [], [0]
     for (o, r), a in zip(bodies, ang):
         c, s = math.cos(a), math.sin(a)

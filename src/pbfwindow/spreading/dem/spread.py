@@ -37,6 +37,8 @@ from .psd import fit_psd
 
 SOLID_FRACTION_GUESS = 0.33     # packing of the deposited pile, to size its box
 PRIOR_CLUMP_ID0 = 10**9         # clump ids of the previous layers start here
+FEED_STEP_FRACTION = 0.1        # steady pile: powder is poured each 0.1 x steady_pile_m of travel,
+POUR_BOX_M = 0.3e-3             # onto this length of bed from pour_offset ahead of the roller's axis
 
 
 @dataclass
@@ -228,6 +230,39 @@ def coarse_grain_scale(dem: DemMaterial, cg: float) -> np.ndarray:
     return sc
 
 
+def heap_height(case: SpreadCase) -> float:
+    """Height of the deposited heap leaning on the roller (and of the steady pile's pours)."""
+    return max(0.4e-3, 4 * case.layer_thickness_m)
+
+
+def pour_offset(case: SpreadCase) -> float:
+    """How far ahead of the roller's axis the steady pile is poured: where the roller's face
+    stands above the heap's height, so that no fresh powder is put into the wedge below it."""
+    R = case.roller_radius_m
+    rise = R + case.layer_thickness_m - heap_height(case)
+    return float(np.sqrt(R * R - rise * rise)) if rise > 0 else R
+
+
+def feed_keys(case: SpreadCase, bodies) -> np.ndarray:
+    """Roller travel at which each body is poured onto the steady pile (inf: in the first heap).
+
+    In the bodies' (random) order, the first steady_pile_m / dosed_travel_m of the powder's
+    mass is the first heap; the rest is the travel's dose, spread over it: the body at
+    share s of that dose belongs at x = s x travel_m and is poured there (pour_offset ahead
+    of the roller's axis), a feed step at a time, so the heap before the roller keeps
+    about the first heap's powder all along.  Without a steady pile every key is inf.
+    """
+    keys = np.full(len(bodies), np.inf)
+    if case.steady_pile_m is None or not bodies:
+        return keys
+    mass = np.array([float(np.sum(4 / 3 * np.pi * b[1] ** 3)) * b[3] for b in bodies])
+    before = np.cumsum(mass) - mass
+    heap = mass.sum() * case.steady_pile_m / case.dosed_travel_m
+    rest = before >= heap
+    keys[rest] = (before[rest] - heap) / (mass.sum() - heap) * case.travel_m
+    return keys
+
+
 def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState | None = None,
                 layer_index: int = 1) -> Setup:
     """Factory: base (fixed particles or wall) and deposited pile, engine ready to settle.
@@ -273,11 +308,19 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
     pos_l, rad_l, rho_l, spec_l, cid_l, fix_l = [], [], [], [], [], []
     base_top = 0.0
     h = case.base_thickness_m
+    due = feed_keys(case, bodies)
     solid_vol = sum(len(b[1]) * 4 / 3 * np.pi * b[1][0] ** 3 * b[3] / dem.species[b[2]].density_kg_m3
-                    for b in bodies)
-    pile_h = max(0.4e-3, 4 * case.layer_thickness_m)
+                    for b, k in zip(bodies, due) if not np.isfinite(k))
+    stock = [(b, k) for b, k in zip(bodies, due) if np.isfinite(k)]
+    bodies = [b for b, k in zip(bodies, due) if not np.isfinite(k)]
+    pile_h = heap_height(case)
     pile_len = _pile_length(solid_vol / SOLID_FRACTION_GUESS, W, R, case.layer_thickness_m, pile_h)
-    x_base = (-0.5e-3, L + pile_len + 0.5e-3)
+    # the base reaches past the travel's end far enough for a heap of all the powder
+    all_vol = solid_vol + sum(len(b[1]) * 4 / 3 * np.pi * b[1][0] ** 3 * b[3] / dem.species[b[2]].density_kg_m3
+                              for b, _ in stock)
+    all_len = _pile_length(all_vol / SOLID_FRACTION_GUESS, W, R, case.layer_thickness_m, pile_h) if stock \
+        else pile_len
+    x_base = (-0.5e-3, L + all_len + 0.5e-3)
     n_prior_base = 0
     if prior is not None:
         keep = (prior.position_m[:, 0] < case.travel_m) | prior.fixed   # past it: overflow
@@ -359,22 +402,68 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
     if nlost:
         raise InputError("particles", case.particles,
                          f"{nlost} bodies found no place in the pile box of {pile_len:.3g} m")
+    # the stock (steady pile): out of the run until poured; parked above the bed where it will
+    # be poured, so that the engine's memory order puts it next to the powder it will join
+    key_l = [np.full(len(p), np.inf) for p in pos_l]
+    for b, k in stock:
+        n = len(b[1])
+        park = np.array([k, rng.uniform(0.0, W), roller_z + R + 1e-3])
+        pos_l.append(park + b[0])
+        rad_l.append(b[1])
+        rho_l.append(np.full(n, b[3]))
+        spec_l.append(np.full(n, b[2]))
+        if n > 1:
+            cid_l.append(np.full(n, cid, np.int64))
+            cid += 1
+        else:
+            cid_l.append(-np.ones(1, np.int64))
+        fix_l.append(np.zeros(n, bool))
+        key_l.append(np.full(n, k))
     walls = Walls(substrate=True, roller=True, roller_x0_m=0.0, roller_z_m=roller_z,
                   roller_radius_m=R, speed_m_s=0.0, omega_rad_s=0.0)
     vmax = 20.0 * (case.speed_m_s + case.omega_rad_s * R) + 1.0
-    domain = (-R - 2e-3, L + pile_len + R + 5e-3, -1e-3, 0.05)
+    domain = (-R - 2e-3, L + all_len + R + 5e-3, -1e-3, 0.05)
     eng = Dem(np.concatenate(pos_l), np.concatenate(rad_l), np.concatenate(rho_l),
               np.concatenate(spec_l), par, width_m=W, time_step_s=dt,
               clump_id=np.concatenate(cid_l), fixed=np.concatenate(fix_l), walls=walls,
               skin_m=case.skin_fraction * rmin,
               rolling_model=0 if case.rolling_model == "constant" else 1,
-              domain=domain, max_speed_m_s=vmax)
+              domain=domain, max_speed_m_s=vmax, stock_key=np.concatenate(key_l))
     if prior is not None:        # previous layers: powder at rest, held until something wakes it
         n_prior = len(pos_l[0])
         in_prior = np.zeros(eng.n_spheres, bool)
         in_prior[np.argsort(eng.order)[n_prior_base:n_prior]] = True
         eng.bfixed[np.unique(eng.sbody[in_prior])] = FROZEN
     return Setup(case, dem, par, dt, dt_r, base_top, roller_z, pile_len, eng)
+
+
+def pour(setup: Setup, x_axis: float, upto: float, layer_index: int = 1) -> int:
+    """Steady pile: pour the stocked bodies due before `upto` onto the heap in front of the
+    roller (axis at x_axis), where the roller's face stands above the heap's height (so no
+    fresh powder is put into the wedge below it): each is dropped at the lowest of 6 places
+    in POUR_BOX_M of bed from there and rests, still, at its first touch.  Returns how many."""
+    e, c = setup.engine, setup.case
+    b = e.stocked(upto)
+    if len(b) == 0:
+        return 0
+    R, W = c.roller_radius_m, c.bed_width_m
+    act = e.bactive[e.sbody] != 0
+    first = e.bs[b]
+    bodies = [(e.sarm[e.bs[k]:e.bs[k + 1]], e.srad[e.bs[k]:e.bs[k + 1]]) for k in b]
+    rng = np.random.default_rng([c.seed, layer_index, int(b[0])])
+    x0, box = x_axis + pour_offset(c), POUR_BOX_M
+    for _ in range(4):                     # no place left in the box: a longer one
+        pos = deposit(bodies, (x0, x0 + box), W, rng, existing_pos=e.sx[act],
+                      existing_rad=e.srad[act], candidates=6, roller=(R, x_axis, setup.roller_z),
+                      turn=False)
+        if np.isfinite(pos).all():
+            break
+        box *= 1.5
+    else:
+        raise InputError("steady_pile_m", c.steady_pile_m,
+                         f"{int((~np.isfinite(pos[:, 0])).sum())} spheres found no place on the pile")
+    start = np.cumsum([0] + [len(x[1]) for x in bodies])[:-1]
+    return e.feed(b, pos[start] - e.sarm[first], np.zeros(3))
 
 
 def _state(setup: Setup, complete: bool, meta: dict | None = None) -> ParticleState:
@@ -581,15 +670,34 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: 
     last_freeze = [-np.inf]
 
     def freeze_behind_roller(e):
-        """Hold what has come to rest behind the roller; release what a fast body can reach."""
+        """Hold what has come to rest behind the roller, below its surface; release what a
+        fast body can reach.  Behind the axis the roller's surface above a point only rises
+        as it moves on, so a body clear of it now is clear for the rest of the run: only a
+        free body can wake it."""
         w = e.walls
         x_axis = w.roller_x0_m + w.speed_m_s * e.time_s
         if x_axis - last_freeze[0] < freeze_every and w.speed_m_s > 0:
             return
         last_freeze[0] = x_axis
         e.wake(case.wake_speed_m_s)
-        xmax = np.maximum.reduceat(e.sx[:, 0], e.bs[:-1]) if e.n_spheres else np.zeros(0)
-        e.freeze((xmax < x_axis - case.freeze_lag_m) & (e.body_speed() < case.freeze_speed_m_s))
+        if not e.n_spheres:
+            return
+        dx = e.sx[:, 0] - x_axis
+        R = w.roller_radius_m
+        surface = np.where(np.abs(dx) < R, w.roller_z_m - np.sqrt(np.maximum(R * R - dx * dx, 0.0)), np.inf)
+        clear = np.minimum.reduceat(surface - (e.sx[:, 2] + e.srad), e.bs[:-1]) > 0.0
+        xmax = np.maximum.reduceat(e.sx[:, 0], e.bs[:-1])
+        e.freeze((xmax < x_axis - case.freeze_lag_m) & clear & (e.body_speed() < case.freeze_speed_m_s))
+
+    feed_step = None if case.steady_pile_m is None else FEED_STEP_FRACTION * case.steady_pile_m
+    lead = None if case.steady_pile_m is None else pour_offset(case)
+
+    def feed_the_pile(e):
+        """Pour what is due where it lands (pour_offset ahead of the axis), a feed step at a time."""
+        w = e.walls
+        x_pour = w.roller_x0_m + w.speed_m_s * e.time_s + lead
+        if e.n_bodies and e.bstock.min() <= x_pour:
+            pour(setup, x_pour - lead, x_pour + feed_step, layer_index)
 
     bar = None
     if progress:
@@ -599,6 +707,8 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: 
     def cb(e):
         if freeze_every is not None and e.steps > n_settle:
             freeze_behind_roller(e)
+        if feed_step is not None and e.steps > n_settle:
+            feed_the_pile(e)
         if bar is not None:
             bar.n = e.steps
             bar.set_postfix_str(f"t_sim={e.time_s * 1e3:.3f} ms", refresh=False)

@@ -34,6 +34,7 @@ META_NAME = "deck.json"
 FINAL_DUMP = "final.dump"
 DUMP_DIR = "dump"
 COMPLETE_MARK = "PBFWINDOW-RUN-COMPLETE"
+BALANCE_EVERY = 1000           # steps between rebalancings of the ranks' domains
 DUMP_COLUMNS = ("id", "type", "x", "y", "z", "radius", "vx", "vy", "vz")
 #: Written too: the periodic image in y, to put clumps that straddle y back together.
 DUMP_EXTRA = ("iy",)
@@ -279,6 +280,9 @@ def write_deck(state: ParticleState, material, out_dir, *, layer_thickness_m: fl
          f"{ntypes} types (species x size bin)",
          "units si", "dimension 3", "atom_style sphere", "atom_modify map array", "boundary f p fm",
          "newton off",
+         # the pile sits at one end of the bed: cut the ranks' domains by particle count
+         # (recursive bisection, rebalanced as the pile moves), not into equal slabs of x
+         "comm_style tiled",
          "comm_modify vel yes",
          *(["fix mols all property/atom mol ghost yes", f"read_data {DATA_NAME} fix mols NULL Molecules"]
            if np.any(in_clump) else [f"read_data {DATA_NAME}"]),
@@ -300,7 +304,8 @@ def write_deck(state: ParticleState, material, out_dir, *, layer_thickness_m: fl
               "fix integ free nve/sphere", "fix rig clumps rigid/small molecule"]
     else:
         L += ["fix integ mobile nve/sphere"]
-    L += [f"fix grav mobile gravity {gravity_m_s2:.12g} vector 0 0 -1",
+    L += ["balance 1.1 rcb", f"fix bal all balance {BALANCE_EVERY} 1.1 rcb",
+          f"fix grav mobile gravity {gravity_m_s2:.12g} vector 0 0 -1",
           f"# roller: lowest point z = {float(state.base_top_m):.9g} + {t:.9g}; still for {s0} steps, then",
           "# +x at u and angular velocity (0, -omega, 0) about its own (moving) axis",
           f"variable rx equal {u:.12g}*0.5*(step-{s0}+abs(step-{s0}))*dt",

@@ -39,6 +39,10 @@ def spread_lammps(case, out_dir, *, ranks: int = 1, launcher=None, executable=No
     """
     if int(ranks) < 1:
         raise InputError("--ranks", ranks, "must be >= 1")
+    if case.steady_pile_m is not None:
+        raise InputError("steady_pile_m", case.steady_pile_m,
+                         "must be unset for the LAMMPS engine: the deck spreads one heap and pours "
+                         "nothing (a steady pile is the built-in engine's)")
     out, _ = claim_out_dir(out_dir, case_hash({"engine": "lammps", "case": case.model_dump()}),
                            overwrite=overwrite, results=SPREAD_RESULTS, command="spread --engine lammps")
     t0 = time.perf_counter()
