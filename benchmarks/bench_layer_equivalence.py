@@ -1,8 +1,9 @@
 """Layer equivalence of the spreading shortcuts: layer metrics over seeds, with 95 % intervals, side by side.
 
 Runs one study point (PEEK on the study bed, the study's dosed pile) for several seeds in
-each variant and prints packing, SD of the 9 sub-regions, Sq and bare-patch fraction as
-mean ± 95 % Student-t half-width, with the moving sphere-steps and wall time:
+each variant (a run that blows up is rerun at half the step, as in the study) and prints
+packing, SD of the 9 sub-regions, Sq and bare-patch fraction as mean ± 95 % Student-t
+half-width, with the moving sphere-steps and wall time:
 
     # the G convergence study (docs/dem.md)
     python benchmarks/bench_layer_equivalence.py --vary shear_modulus_Pa=3e7,1e8,3e8
@@ -37,22 +38,33 @@ def _value(text: str):
 def _run(job: dict) -> dict:
     os.environ["NUMBA_NUM_THREADS"] = "1"
     from pbfwindow.spreading.dem import SpreadCase, spread
-    from pbfwindow.spreading.study import study_cases, layer_metrics
+    from pbfwindow.spreading.dem.engine import BlowUpError
+    from pbfwindow.spreading.study import BLOWUP_RETRIES, study_cases, layer_metrics
 
-    def spread_case(j):
-        c = study_cases("peek", [(j["u"], j["t"])], 1, j["case"])[0]
-        return SpreadCase.build(**dict(c, seed=j["seed"]))
+    c = study_cases("peek", [(job["u"], job["t"])], 1, job["case"])[0]
+    case = SpreadCase.build(**dict(c, seed=job["seed"]))
+    done, ran = Path(job["dir"]) / "result.json", Path(job["dir"]) / "summary.json"
 
-    case = spread_case(job)
-    done = Path(job["dir"]) / "result.json"
-    if done.is_file():      # a finished run of the same case (under any variant's name) is reused
-        old = json.loads(done.read_text())
-        if spread_case(old) == case:
-            return dict(old, variant=job["variant"], case=job["case"], dir=job["dir"])
+    def same(a: dict) -> bool:       # the time step safety may have been halved by a retry
+        b = json.loads(json.dumps(case.model_dump()))
+        return {k: v for k, v in a.items() if k != "time_step_safety"} == \
+            {k: v for k, v in b.items() if k != "time_step_safety"}
+
+    # a finished run of the very same case (under any variant's name) is reused: compared with
+    # the case the run wrote, not rebuilt from today's defaults
+    if done.is_file() and ran.is_file() and same(json.loads(ran.read_text()).get("case") or {}):
+        return dict(json.loads(done.read_text()), variant=job["variant"], case=job["case"], dir=job["dir"])
     t0 = time.perf_counter()
-    res = spread(case, job["dir"], progress=False, overwrite=True)
+    for attempt in range(BLOWUP_RETRIES + 1):     # as the study: a blow-up is rerun at half the step
+        try:
+            res = spread(case, job["dir"], progress=False, overwrite=True)
+            break
+        except BlowUpError:
+            if attempt == BLOWUP_RETRIES:
+                raise
+            case = case.model_copy(update={"time_step_safety": case.time_step_safety / 2})
     out = dict(job, wall_s=time.perf_counter() - t0, moving_sphere_steps=res.summary["moving_sphere_steps"],
-               **layer_metrics(res.layer, "peek"))
+               time_step_s=res.summary["time_step_s"], retries=attempt, **layer_metrics(res.layer, "peek"))
     done.write_text(json.dumps(out))
     return out
 
