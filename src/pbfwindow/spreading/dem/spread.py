@@ -309,17 +309,19 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
     base_top = 0.0
     h = case.base_thickness_m
     due = feed_keys(case, bodies)
-    solid_vol = sum(len(b[1]) * 4 / 3 * np.pi * b[1][0] ** 3 * b[3] / dem.species[b[2]].density_kg_m3
-                    for b, k in zip(bodies, due) if not np.isfinite(k))
     stock = [(b, k) for b, k in zip(bodies, due) if np.isfinite(k)]
     bodies = [b for b, k in zip(bodies, due) if not np.isfinite(k)]
     pile_h = heap_height(case)
-    pile_len = _pile_length(solid_vol / SOLID_FRACTION_GUESS, W, R, case.layer_thickness_m, pile_h)
+
+    def heap_box(heap) -> float:
+        """Length of the deposition box of a heap of these bodies."""
+        solid = sum(len(b[1]) * 4 / 3 * np.pi * b[1][0] ** 3 * b[3] / dem.species[b[2]].density_kg_m3
+                    for b in heap)
+        return _pile_length(solid / SOLID_FRACTION_GUESS, W, R, case.layer_thickness_m, pile_h)
+
+    pile_len = heap_box(bodies)
     # the base reaches past the travel's end far enough for a heap of all the powder
-    all_vol = solid_vol + sum(len(b[1]) * 4 / 3 * np.pi * b[1][0] ** 3 * b[3] / dem.species[b[2]].density_kg_m3
-                              for b, _ in stock)
-    all_len = _pile_length(all_vol / SOLID_FRACTION_GUESS, W, R, case.layer_thickness_m, pile_h) if stock \
-        else pile_len
+    all_len = heap_box(bodies + [b for b, _ in stock]) if stock else pile_len
     x_base = (-0.5e-3, L + all_len + 0.5e-3)
     n_prior_base = 0
     if prior is not None:
@@ -379,16 +381,14 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
             n = sstart[i + 1] - sstart[i]
             ppos[sstart[i]:sstart[i + 1]] = redo[k:k + n]
             k += n
-    nlost = 0
+    key_l = [np.full(len(p), np.inf) for p in pos_l]     # base / previous layers: in the run
     cid = 0
-    s = 0
-    for b in bodies:
+
+    def add_powder(p, b, key=np.inf):
+        """One powder body at sphere positions p into the engine's lists; a clump gets the
+        next clump id; a finite key puts it in stock."""
+        nonlocal cid
         n = len(b[1])
-        p = ppos[s:s + n]
-        s += n
-        if not np.isfinite(p[:, 0]).all():
-            nlost += 1
-            continue
         pos_l.append(p)
         rad_l.append(b[1])
         rho_l.append(np.full(n, b[3]))
@@ -399,26 +399,25 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
         else:
             cid_l.append(-np.ones(1, np.int64))
         fix_l.append(np.zeros(n, bool))
+        key_l.append(np.full(n, key))
+
+    nlost = 0
+    s = 0
+    for b in bodies:
+        n = len(b[1])
+        p = ppos[s:s + n]
+        s += n
+        if not np.isfinite(p[:, 0]).all():
+            nlost += 1
+            continue
+        add_powder(p, b)
     if nlost:
         raise InputError("particles", case.particles,
                          f"{nlost} bodies found no place in the pile box of {pile_len:.3g} m")
     # the stock (steady pile): out of the run until poured; parked above the bed where it will
     # be poured, so that the engine's memory order puts it next to the powder it will join
-    key_l = [np.full(len(p), np.inf) for p in pos_l]
     for b, k in stock:
-        n = len(b[1])
-        park = np.array([k, rng.uniform(0.0, W), roller_z + R + 1e-3])
-        pos_l.append(park + b[0])
-        rad_l.append(b[1])
-        rho_l.append(np.full(n, b[3]))
-        spec_l.append(np.full(n, b[2]))
-        if n > 1:
-            cid_l.append(np.full(n, cid, np.int64))
-            cid += 1
-        else:
-            cid_l.append(-np.ones(1, np.int64))
-        fix_l.append(np.zeros(n, bool))
-        key_l.append(np.full(n, k))
+        add_powder(np.array([k, rng.uniform(0.0, W), roller_z + R + 1e-3]) + b[0], b, k)
     walls = Walls(substrate=True, roller=True, roller_x0_m=0.0, roller_z_m=roller_z,
                   roller_radius_m=R, speed_m_s=0.0, omega_rad_s=0.0)
     vmax = 20.0 * (case.speed_m_s + case.omega_rad_s * R) + 1.0
