@@ -48,16 +48,18 @@ def test_demo_sintering_only_runs(tmp_path, capsys):
 
 def test_demo_case_is_a_real_reduced_study():
     """The packaged demo case is a real (reduced) study: DEM spreading of PEEK at several
-    thicknesses with a dosed pile, then sintering, with the mapped layers."""
+    thicknesses on the study's bed, steady pile and region, then sintering, with the mapped
+    layers."""
     from pbfwindow.cli.commands.demo import demo_case
     from pbfwindow.spreading.dem import SpreadCase
-    from pbfwindow.spreading.study import design_points, study_cases
+    from pbfwindow.spreading.study import STUDY_BED, design_points, study_cases
     case = demo_case()
     assert case.material == "peek" and case.sintering.heterogeneous
     pts = design_points(case.spreading.design, case.spreading.speeds_m_s, case.spreading.thicknesses_mm)
-    assert len(pts) >= 3 and len({t for _, t in pts}) == len(pts)
+    assert len(pts) >= 2 and len({t for _, t in pts}) == len(pts)
     c = SpreadCase.build(**study_cases(case.material, pts[:1], 1, case.spreading.case)[0])
     assert c.dose_factor is not None and c.bed_length_m >= 1.2e-3 and c.bed_width_m >= 0.3e-3   # the study bed
+    assert c.steady_pile_m == STUDY_BED["steady_pile_m"] and not case.spreading.layer_region   # and its heap, region
 
 
 @pytest.mark.parametrize("argv, needle", [

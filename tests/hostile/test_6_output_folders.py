@@ -63,7 +63,8 @@ def test_overwrite_of_an_unmarked_folder_removes_only_results(tmp_path):
     assert not same and not (out / "window.json").exists() and (out / "my_notes.txt").exists()
 
 
-STORES = ["sintering_tap/points/t.json", "spreading/points/p.json", "spreading/runs/r1/layer.npz"]
+STORES = ["sintering_tap/points/t.json", "spreading/points/p.json", "spreading/runs/r1/layer.npz",
+          "spreading/bulk_density_peek.json"]     # the cup: keyed by its settings, redone when they change
 
 
 def _study_folder(out):

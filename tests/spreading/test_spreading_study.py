@@ -60,6 +60,23 @@ def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loos
     again = run_spreading_study(coarse_material, **kw)
     assert again.reused == 4
     assert [r["density_mean_g_cm3"] for r in again.rows] == [r["density_mean_g_cm3"] for r in res.rows]
+    # the packing along x of every run, 10 slices each, to see the run-in
+    prof = list(csv.DictReader(open(tmp_path / "spreading_profile_x.csv")))
+    assert len(prof) == 4 * 10 and (tmp_path / "spreading_profile_x.png").is_file()
+    # another region re-measures the stored layers: no DEM rerun, and each row is the
+    # analysis of its layer on that region
+    from pbfwindow.particles import ParticleState
+    from pbfwindow.spreading.layer import analyze_layer
+    region = {"run_in_m": 0.5e-3, "margin_fraction": 0.1}
+    moved = run_spreading_study(coarse_material, **dict(kw, layer_region=region, overwrite=True))
+    assert moved.reused == 4
+    for r in moved.rows:
+        q = analyze_layer(ParticleState.load(os.path.join(r["run_dir"], "layer.npz")), coarse_material,
+                          margin_fraction=0.1, run_in_m=0.5e-3)
+        assert r["density_mean_g_cm3"] == pytest.approx(q.density_mean_kg_m3 / 1000, rel=1e-12)
+        assert r["region_run_in_m"] == 0.5e-3 and q.region_x_m[0] >= 0.5e-3
+    with pytest.raises(InputError, match="run_in_m"):
+        run_spreading_study(coarse_material, **dict(kw, layer_region={"run_in_m": -1.0}, overwrite=True))
 
 
 def test_no_acceptable_point_is_reported(tmp_path, coarse_material, tiny_case):
@@ -154,6 +171,9 @@ def test_study_tasks_fill_in_the_study_bed_dose_and_blend_coarse_graining(tmp_pa
     soft = study_tasks("peek", [(0.2, 0.12)], 1, {"shear_modulus_Pa": 1e7}, tmp_path)[0]["case"]
     assert soft["shear_modulus_Pa"] == 1e7                           # the user's modulus wins
     assert all(c[k] == v for k, v in STUDY_BED.items())
+    # the steady pile is built-in only: on LAMMPS the study spreads one heap, unless told
+    lmp = study_tasks("peek", [(0.2, 0.12)], 1, None, tmp_path, engine="lammps")[0]["case"]
+    assert "steady_pile_m" not in lmp and lmp["bed_length_m"] == STUDY_BED["bed_length_m"]
     cf = study_tasks("peek-cf30", [(0.2, 0.12)], 1, {"bed_width_m": 0.4e-3, "particles": 500}, tmp_path)[0]["case"]
     assert cf["fibre_coarse_grain"] == STUDY_FIBRE_COARSE_GRAIN and cf["bed_width_m"] == 0.4e-3
     assert "dose_factor" not in cf and cf["particles"] == 500      # the user's pile wins

@@ -52,6 +52,43 @@ def plot_density_trends(points: list[dict], x: str, path) -> str:
     return str(save_png(fig, path, dpi=120))
 
 
+def plot_packing_along_x(profiles: list[list], region, path) -> str:
+    """Packing fraction along the spread (mean over seeds, band: min-max of the seeds), one
+    panel per material and one line per design point, with the start of the measured
+    region (the run-in) marked: where the lines level off, the layer is stable.
+
+    profiles: rows of spreading_profile_x.csv (study.PROFILE_COLUMNS); region: LayerRegion.
+    """
+    by = {}
+    for m, u, t, _seed, x0, x1, phi in profiles:
+        by.setdefault(m, {}).setdefault((u, t), {}).setdefault((x0, x1), []).append(phi)
+    mats = sorted(by) or ["(none)"]
+    fig = Figure(figsize=(5.0 * len(mats), 4.0))
+    axes = fig.subplots(1, len(mats), squeeze=False, sharey=True)[0]
+    for ax, m in zip(axes, mats):
+        xe = None
+        for (u, t), bins in sorted(by.get(m, {}).items()):
+            keys = sorted(bins)
+            xc = [0.5 * (a + b) for a, b in keys]
+            v = [np.asarray(bins[k]) for k in keys]
+            line = ax.plot(xc, [a.mean() for a in v], marker=".", lw=1, label=f"u {u:g} m/s, t {t:g} mm")[0]
+            ax.fill_between(xc, [a.min() for a in v], [a.max() for a in v], color=line.get_color(), alpha=0.12)
+            xe = (keys[0][0], keys[-1][1])
+        if xe is not None:
+            length = xe[1] - xe[0]
+            start = xe[0] + max(region.margin_fraction * length, region.run_in_m * 1e3)
+            ax.axvspan(start, xe[1] - region.margin_fraction * length, color="0.5", alpha=0.1, lw=0)
+            ax.axvline(start, color="0.3", ls="--", lw=1)
+            ax.set_xlim(*xe)
+        ax.set_title(m)
+        ax.set_xlabel("x along the spread (mm)")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6, ncol=2)
+    axes[0].set_ylabel("layer packing fraction (full width)")
+    fig.suptitle("Packing along the spread; shaded: the measured region (dashed: end of the run-in)")
+    return str(save_png(fig, path, dpi=120))
+
+
 def _edges(vals, default_half):
     v = np.array(sorted(vals), float)
     if len(v) == 1:

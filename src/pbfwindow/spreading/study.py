@@ -14,12 +14,13 @@ from pathlib import Path
 from typing import Any, Literal, Optional
 
 import numba
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
 
-from ..errors import InputError, require_range
+from ..errors import InputError, from_validation, require_range
 from ..io import case_hash, claim_out_dir, inside, read_json, write_csv, write_json
 from ..materials import load_material
 from ..particles import ParticleState
+from ..schema import FINITE_INPUT, Number
 from ..sweep import PointFailed, PointsFailed, check_workers, run_points
 from . import dem
 from .dem import SpreadCase
@@ -29,7 +30,7 @@ from .lammps.run import LammpsRunError
 from .lammps.spread import spread_lammps
 from ..stats import seeds_to_add
 from .bulk_density import BulkDensityResult, BulkDensitySettings, plot_packing_profile, simulated_bulk_density
-from .layer import analyze_layer
+from .layer import analyze_layer, packing_profile
 from .window import SpreadingWindow, make_criteria
 
 #: METHOD 2.2: the reference design.
@@ -40,10 +41,13 @@ THICKNESS_STUDY_SPEED_M_S = 0.2
 #: pile = this x tap-density powder for the layer (unless the case sets the powder)
 DEFAULT_DOSE_FACTOR = 1.5
 #: the study's bed (SpreadCase fields, each overridable by the case): 1.2 x 0.3 mm
-#: (25.7 x 6.4 D50 of PEEK) keeps one run at minutes on one core, so the METHOD
-#: design x 3 seeds fits in an hour on 2 cores; a wider bed goes to LAMMPS
+#: (25.7 x 6.4 D50 of PEEK) keeps one run at minutes on one core; a wider bed goes to
+#: LAMMPS.  The roller pushes a steady pile of 3 mm of dose: the heap keeps its size along
+#: the bed, on the plateau where a bigger heap no longer changes the layer (docs/study.md:
+#: packing 0.49 / 0.50 / 0.51 under 2 / 3 / 4 mm of dose, against 0.18 under 0.5 mm), and
+#: the layer does not depend on how long the bed is (2.4 mm: the same packing)
 STUDY_BED = {"bed_length_m": 1.2e-3, "bed_width_m": 0.3e-3, "settle_time_s": 0.5e-3,
-             "final_settle_time_s": 0.1e-3, "snapshots": 0}
+             "final_settle_time_s": 0.1e-3, "snapshots": 0, "steady_pile_m": 3e-3}
 #: the study's DEM shear modulus ceiling: a material whose [dem] modulus is higher runs the
 #: study at this one.  The layer converged in G (PEEK, study bed, 3 seeds, docs/dem.md): at
 #: t 0.12 mm, u 0.2 m/s packing 0.413 / 0.413 / 0.414 at 1e7 / 3e7 / 1e8 Pa; at t 0.10 mm,
@@ -57,11 +61,33 @@ STUDY_FIBRE_COARSE_GRAIN = 3.0
 LAYER_ANALYSIS_VERSION = 2
 #: seeds per point of a study
 MAX_SEEDS = 100
+
+
+class LayerRegion(BaseModel):
+    """The central stable region the study measures every layer on (layer.central_region):
+    the spread shrunk by margin_fraction of its length at each end, and at the start by at
+    least run_in_m, the roller's run-in (where the packing along x is still rising).
+
+    The defaults are the study's: the packing along x rises from 0.35-0.40 at the start to
+    its level by x = 0.6 mm at all 10 PEEK points (study bed, steady pile;
+    spreading_profile_x.png), and stays there to the end on a 2.4 mm bed but for the last
+    0.1-0.2 mm, where the roller stops."""
+
+    model_config = FINITE_INPUT
+    margin_fraction: Number(ge=0, lt=0.5) = 0.1
+    run_in_m: Number(ge=0, le=0.2) = 0.6e-3
+
+
+#: the study's region (SpreadingSection / run_spreading_study `layer_region` override its fields)
+STUDY_LAYER_REGION = LayerRegion()
+#: bins of the packing profile along x (spreading_profile_x.csv / .png)
+PROFILE_BINS = 10
 #: a run that blows up is retried this many times, each at half the time step
 BLOWUP_RETRIES = 2
 
 #: what a spreading study writes in its folder besides its point store and runs
-STUDY_RESULTS = ("spreading.csv", "spreading_window.json", "spreading_*.png", "trends.json", "bulk_density_*.png")
+STUDY_RESULTS = ("spreading.csv", "spreading_profile_x.csv", "spreading_window.json", "spreading_*.png", "trends.json",
+                 "bulk_density_*.png")
 
 ROW_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
                "density_sd_g_cm3", "packing_fraction", "surface_sq_um", "bare_fraction",
@@ -140,27 +166,46 @@ def _spread_lammps(task: dict):
     return case, res
 
 
-def layer_metrics(layer, material: str) -> dict:
-    """The layer-quality columns of a spreading.csv row."""
-    d = analyze_layer(layer, load_material(material)).to_dict()
+def as_layer_region(region: LayerRegion | dict | None) -> LayerRegion:
+    """The study's region, or the given one validated (InputError naming the field)."""
+    if region is None:
+        return STUDY_LAYER_REGION
+    if isinstance(region, LayerRegion):
+        return region
+    try:
+        return LayerRegion(**dict(region))
+    except ValidationError as exc:
+        raise from_validation(exc, "layer_region") from None
+
+
+def layer_metrics(layer, material: str, region: LayerRegion | None = None) -> dict:
+    """The layer-quality columns of a spreading.csv row, measured on `region` (default the study's)."""
+    region = as_layer_region(region)
+    d = analyze_layer(layer, load_material(material), margin_fraction=region.margin_fraction,
+                      run_in_m=region.run_in_m).to_dict()
     surf = d["surface"]
     return {"density_mean_g_cm3": d["density_mean_g_cm3"], "density_sd_g_cm3": d["density_sd_g_cm3"],
             "packing_fraction": d["packing_fraction"], "surface_sq_um": surf["sq_um"],
             "bare_fraction": surf["bare_fraction"], "bare_patch_fraction": surf["bare_patch_fraction"],
+            "region_margin_fraction": region.margin_fraction, "region_run_in_m": region.run_in_m,
             "analysis_version": LAYER_ANALYSIS_VERSION}
 
 
-def current_row(row: dict) -> dict:
-    """A stored row with its layer metrics redone from layer.npz if an older analysis made them.
+def current_row(row: dict, region: LayerRegion | None = None) -> dict:
+    """A stored row with its layer metrics redone from layer.npz if an older analysis or
+    another region made them.
 
     The DEM run is what is expensive and what the point store keeps; the analysis
     is cheap, so a changed analysis never reruns DEM.
     """
-    if row.get("analysis_version") == LAYER_ANALYSIS_VERSION:
+    region = as_layer_region(region)
+    if (row.get("analysis_version") == LAYER_ANALYSIS_VERSION
+            and row.get("region_margin_fraction") == region.margin_fraction
+            and row.get("region_run_in_m") == region.run_in_m):
         return row
     run = Path(row["run_dir"])
     layer = ParticleState.load(run / "layer.npz")
-    out = dict(row, **layer_metrics(layer, row["material"]))
+    out = dict(row, **layer_metrics(layer, row["material"], region))
     if "time_step_s" not in out:   # rows stored before the column existed
         out["time_step_s"] = float(read_json(run / "summary.json")["time_step_s"])
     return out
@@ -187,7 +232,7 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     """
     mat = load_material(material)
     tasks = []
-    for c in study_cases(material, points, seeds, case):
+    for c in study_cases(material, points, seeds, case, engine=engine):
         u, t, seed = c["speed_m_s"], c["layer_thickness_m"] * 1e3, c["seed"]
         task = {"case": c, "run_dir": str(inside(root, f"runs/{mat.key}_u{u:g}_t{t:g}_s{seed}")), "threads": 1}
         if engine == "lammps":   # part of the point's hash: the engines' layers are stored apart
@@ -196,14 +241,17 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     return tasks
 
 
-def study_cases(material: str, points, seeds: int, case: dict | None) -> list[dict]:
+def study_cases(material: str, points, seeds: int, case: dict | None, *, engine: str = "builtin") -> list[dict]:
     """The SpreadCase (plain dict) of every point and seed, each validated and its cost (time
     steps) bounded before any run starts.  The user's case fields win; the study fills in its bed
-    (STUDY_BED), a dosed pile and, for blends, the fibre coarse-graining."""
+    (STUDY_BED), a dosed pile and, for blends, the fibre coarse-graining.  On LAMMPS (`engine`)
+    the steady pile is not filled in: it is built-in only, so LAMMPS spreads one heap."""
     mat = load_material(material)
     base = dict(case or {})
     base.pop("seed", None)
     for k, v in STUDY_BED.items():
+        if k == "steady_pile_m" and engine == "lammps":   # built-in only: LAMMPS spreads one heap
+            continue
         base.setdefault(k, v)
     if any(sp.get("shape") == "fibre" for sp in (mat.dem or {}).get("species", [])):
         base.setdefault("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN)
@@ -244,7 +292,7 @@ def check_spreading_study(material: str, *, design: str, seeds: int, speeds_m_s,
         speeds = sorted({u for u, _ in points})
         if not any(abs(float(choose_speed_m_s) - u) <= 1e-9 for u in speeds):
             raise InputError("choose_speed_m_s", choose_speed_m_s, f"must be one of the design's speeds {speeds}")
-    study_cases(material, points, seeds, case)
+    study_cases(material, points, seeds, case, engine=engine)
     if engine == "lammps":
         find_lammps((lammps or {}).get("executable"))   # a clear message before any point starts
     return points
@@ -277,7 +325,8 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
                         bulk_density_kg_m3: float | Literal["simulate"] | None = "simulate",
                         bulk_density_settings: dict | None = None,
                         target_halfwidth_g_cm3: float | None = None, max_seeds: int = 12,
-                        bootstrap_resamples: int = 400) -> SpreadingStudyRun:
+                        bootstrap_resamples: int = 400,
+                        layer_region: LayerRegion | dict | None = None) -> SpreadingStudyRun:
     """Run the study and write spreading.csv, the plots and spreading_window.json.
 
     engine "lammps" spreads every point on LAMMPS (`lammps`: ranks, launcher, executable,
@@ -288,17 +337,22 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
     study folder), a value, or None (off); every row then carries relative_density.
     target_halfwidth_g_cm3: seeds are added to each point (from `seeds` up to max_seeds)
     until the 95 % half-width of its mean density is <= this (None: `seeds` per point).
+    layer_region: the central stable region every layer is measured on (LayerRegion
+    fields; default STUDY_LAYER_REGION); spreading_profile_x.csv/.png show the packing
+    along the whole spread, so that the run-in can be seen.
     """
+    region = as_layer_region(layer_region)
     points = check_spreading_study(material, design=design, seeds=seeds, speeds_m_s=speeds_m_s,
                                    thicknesses_mm=thicknesses_mm, case=case, criteria=criteria,
                                    choose_speed_m_s=choose_speed_m_s, engine=engine, lammps=lammps,
                                    workers=workers)
     check_precision_options(bulk_density_kg_m3, target_halfwidth_g_cm3, max_seeds, bootstrap_resamples)
     mat = load_material(material)
-    chash = case_hash({"cases": study_cases(material, points, seeds, case), "criteria": criteria,
+    chash = case_hash({"cases": study_cases(material, points, seeds, case, engine=engine), "criteria": criteria,
                        "choose_speed_m_s": choose_speed_m_s, "engine": engine, "lammps": lammps,
                        "bulk_density_kg_m3": bulk_density_kg_m3, "bulk_density_settings": bulk_density_settings,
-                       "target_halfwidth_g_cm3": target_halfwidth_g_cm3, "max_seeds": max_seeds})
+                       "target_halfwidth_g_cm3": target_halfwidth_g_cm3, "max_seeds": max_seeds,
+                       "layer_region": region.model_dump()})
     root, _ = claim_out_dir(out_dir, chash, overwrite=overwrite, results=STUDY_RESULTS,
                             keep=("points", "runs", "bulk_density_*.json"), command="spreading-study")
     t0 = time.perf_counter()
@@ -306,7 +360,7 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
     rows, failed, reused, counts = run_until_precise(
         lambda n: study_tasks(material, points, n, case, root, engine=engine, lammps=lammps), tasks, root,
         seeds=int(seeds), target_halfwidth_g_cm3=target_halfwidth_g_cm3, max_seeds=max_seeds,
-        scheduler=scheduler, workers=workers, progress=progress, desc=f"spreading {mat.key}")
+        scheduler=scheduler, workers=workers, progress=progress, desc=f"spreading {mat.key}", region=region)
     if not rows:
         c, err = failed[0]["case"], failed[0]["error"]
         raise PointsFailed("spreading study", f"{len(failed)} of {len(failed)} runs",
@@ -322,7 +376,10 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
         criteria.setdefault("bulk_density_g_cm3", rho_bulk / 1000.0)
     cols = ROW_COLUMNS + (["relative_density"] if rho_bulk is not None else [])
     files = {"spreading_csv": str(write_csv(inside(root, "spreading.csv"), cols, [[r[c] for c in cols] for r in rows]))}
-    from .plots import write_window_report   # matplotlib: imported when the plots are drawn
+    profiles = packing_profiles(rows)
+    files["profile_csv"] = str(write_csv(inside(root, "spreading_profile_x.csv"), PROFILE_COLUMNS, profiles))
+    from .plots import plot_packing_along_x, write_window_report   # matplotlib: imported when drawn
+    files["profile_png"] = plot_packing_along_x(profiles, region, inside(root, "spreading_profile_x.png"))
     files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
                                      material_models={mat.key: mat}))
     window = SpreadingWindow.model_validate(read_json(files["json"]))
@@ -363,7 +420,8 @@ def _point_key(c: dict) -> str:
 
 
 def run_until_precise(make_tasks, tasks: list[dict], root, *, seeds: int, target_halfwidth_g_cm3: float | None,
-                      max_seeds: int, scheduler, workers, progress, desc) -> tuple[list, list, int, dict]:
+                      max_seeds: int, scheduler, workers, progress, desc,
+                      region: LayerRegion | None = None) -> tuple[list, list, int, dict]:
     """Run the tasks; with a target, add seeds to the points whose mean density's 95 %
     half-width is above it (stats.seeds_to_add, batch by batch) until none is, or the cap.
 
@@ -377,7 +435,7 @@ def run_until_precise(make_tasks, tasks: list[dict], root, *, seeds: int, target
         out = run_points(spread_and_analyze, todo, inside(root, "points"), scheduler=scheduler,
                          workers=workers, progress=progress, desc=desc)
         reused = out.reused if reused is None else reused
-        rows = [current_row(r) for r in out.results if r is not None]
+        rows = [current_row(r, region) for r in out.results if r is not None]
         failed = [{"case": t["case"], "error": e} for t, e in out.failed]
         if target_halfwidth_g_cm3 is None:
             return rows, failed, reused, counts
@@ -396,6 +454,23 @@ def run_until_precise(make_tasks, tasks: list[dict], root, *, seeds: int, target
             return rows, failed, reused, counts
         counts.update(more)
         tasks = make_tasks(max(counts.values()))
+
+
+PROFILE_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "x_min_mm", "x_max_mm",
+                   "packing_fraction"]
+
+
+def packing_profiles(rows: list[dict], bins: int = PROFILE_BINS) -> list[list]:
+    """Rows of spreading_profile_x.csv: each run's packing in `bins` slices along the spread
+    (layer.packing_profile), from its layer.npz."""
+    out = []
+    for r in rows:
+        layer = ParticleState.load(Path(r["run_dir"]) / "layer.npz")
+        edges, phi = packing_profile(layer, load_material(r["material"]), bins)
+        for k in range(len(phi)):
+            out.append([r["material"], r["speed_m_s"], r["layer_thickness_mm"], r["seed"],
+                        edges[k] * 1e3, edges[k + 1] * 1e3, float(phi[k])])
+    return out
 
 
 def with_relative_density(rows: list[dict], bulk_density_kg_m3: float | None) -> list[dict]:

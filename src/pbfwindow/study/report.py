@@ -335,7 +335,9 @@ def _spreading_statistics_section(sp: dict) -> str:
                  "shares": ", ".join(f"{k}: {v:.2f}" for k, v in o["shares"].items())} for o in tr["optimal"]]
         parts.append(_table(rows, ["material", "speed (m/s)", "optimal t, all seeds (mm)", "resamples", "shares"]))
     for key, cap in (("trends_png", "trends with 95 % intervals and least-squares fits"),
-                     ("bootstrap_png", "optimal thickness over bootstrap resamples")):
+                     ("bootstrap_png", "optimal thickness over bootstrap resamples"),
+                     ("profile_png", "packing along the spread: the layers are measured where it has levelled "
+                                     "off (shaded region)")):
         if key in sp.get("files", {}):
             parts.append(_img(sp["files"][key], cap))
     counts = sp.get("seeds_per_point") or {}

@@ -32,7 +32,7 @@ from ..sintering.track import DEFAULT_MESH, SinteringSettings, check_points, che
 from ..sintering.window import LaserWindow, NoWindow
 from ..spreading.bulk_density import BulkDensityResult
 from ..spreading.lammps.run import check_case_lammps
-from ..spreading.study import MAX_SEEDS, check_spreading_study, run_spreading_study
+from ..spreading.study import MAX_SEEDS, as_layer_region, check_spreading_study, run_spreading_study
 from ..spreading.window import SpreadingWindow, make_criteria
 from .recipe import Recipe, candidate_layers, make_recipe, plain_reason, printable, with_speed_dependence
 from .report import write_report
@@ -49,6 +49,9 @@ class SpreadingSection(BaseModel):
     engine: Literal["builtin", "lammps"] = "builtin"
     lammps: dict = Field(default_factory=dict)     # ranks, launcher (a known MPI launcher), timeout_s
     criteria: dict = Field(default_factory=dict)   # spreading_window.WindowCriteria fields
+    # where every layer is measured: spreading.study.LayerRegion fields (margin_fraction,
+    # run_in_m); empty: the study's region (STUDY_LAYER_REGION)
+    layer_region: dict = Field(default_factory=dict)
     # rho_bulk,DEM: "simulate" (poured-cup test of the same spheres, cached), a value, or None (off)
     bulk_density_kg_m3: Number(gt=0) | Literal["simulate"] | None = "simulate"
     bulk_density_settings: dict = Field(default_factory=dict)   # spreading.bulk_density.BulkDensitySettings
@@ -67,6 +70,12 @@ class SpreadingSection(BaseModel):
     @classmethod
     def _criteria(cls, v):
         make_criteria(v)
+        return v
+
+    @field_validator("layer_region")
+    @classmethod
+    def _region(cls, v):
+        as_layer_region(v)
         return v
 
 
@@ -176,7 +185,7 @@ def check_study(case: StudyCase, workers: int | None = None) -> Material:
 
 #: what a study writes in its folder; on --overwrite the stores of its stages stay
 STUDY_RESULTS = ("study.json", "report.html", "spreading", "sintering_*")
-STUDY_KEEP = ("spreading/points", "spreading/runs", "sintering_*/points")
+STUDY_KEEP = ("spreading/points", "spreading/runs", "spreading/bulk_density_*.json", "sintering_*/points")
 
 
 def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "local",
@@ -201,7 +210,8 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
                                  bulk_density_kg_m3=sp.bulk_density_kg_m3,
                                  bulk_density_settings=sp.bulk_density_settings,
                                  target_halfwidth_g_cm3=sp.target_halfwidth_g_cm3, max_seeds=sp.max_seeds,
-                                 bootstrap_resamples=sp.bootstrap_resamples)
+                                 bootstrap_resamples=sp.bootstrap_resamples,
+                                 layer_region=sp.layer_region or None)
     win1 = stage1.window
     notes = []
     stage2 = sintering_stage(case, mat, win1, stage1.rows, root, progress, notes,

@@ -194,6 +194,7 @@ def test_steady_pile_pours_the_dose_as_the_roller_goes(tmp_path):
     S = importlib.import_module("pbfwindow.spreading.dem.spread")
     kw = dict(bed_length_m=0.6e-3, particles=300, layer_thickness_m=0.13e-3, **dict(SMALL, snapshots=0))
     steady = SpreadCase.build(steady_pile_m=0.2e-3, **kw)
+    assert SpreadCase.build(steady_pile_m=0, **kw) == SpreadCase.build(**kw)   # 0: one heap (TOML's None)
     heap = S.build_setup(SpreadCase.build(**kw)).engine
     setup = S.build_setup(steady)
     e = setup.engine

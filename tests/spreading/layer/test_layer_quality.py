@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pbfwindow.errors import InputError
-from pbfwindow.spreading.layer import analyze_layer, surface_roughness
+from pbfwindow.spreading.layer import analyze_layer, packing_profile, surface_roughness
 from pbfwindow.materials import load_material
 from pbfwindow.particles import ParticleState
 
@@ -89,6 +89,44 @@ def test_default_central_region_excludes_the_ends(lattice):
     xs = st2.position_m[:, 0].min()
     assert q2.spread_x_m == pytest.approx((xs, 8e-4))
     assert q2.region_x_m[1] == pytest.approx(8e-4 - 0.25 * (8e-4 - xs))
+
+
+def test_run_in_moves_the_start_of_the_central_region_only(lattice):
+    st = lattice(meta={"spread_start_x_m": 0.0, "spread_end_x_m": 1e-3})
+    q = analyze_layer(st, None, margin_fraction=0.2, run_in_m=0.5e-3)
+    assert q.region_x_m == pytest.approx((5e-4, 8e-4))          # start: the run-in; end: the margin
+    assert q.to_dict()["region"]["run_in_m"] == pytest.approx(5e-4)
+    q1 = analyze_layer(st, None, margin_fraction=0.2, run_in_m=0.1e-3)
+    assert q1.region_x_m == pytest.approx((2e-4, 8e-4))         # a run-in inside the margin changes nothing
+    for bad in (0.8e-3, -1e-4, float("nan")):
+        with pytest.raises(InputError, match="run_in_m"):
+            analyze_layer(st, None, run_in_m=bad)
+
+
+def _thinned_lattice(lattice, x_cells):
+    """Lattice spheres whole inside the slab's three cell layers; the top one removed over the
+    first x_cells cells: packing (2/3) pi/6 there, pi/6 beyond."""
+    st = lattice(offset=(0.5 * A, 0.5 * A, 0.5 * A))
+    ix = np.rint(st.position_m[:, 0] / A - 0.5)
+    iz = np.rint(st.position_m[:, 2] / A - 0.5)
+    keep = ~((ix < x_cells) & (iz == 2))
+    return ParticleState(position_m=st.position_m[keep], radius_m=st.radius_m[keep], density_kg_m3=1300.0,
+                         box_m=st.box_m, substrate_z_m=0.0, base_top_m=0.0,
+                         layer_thickness_m=st.layer_thickness_m,
+                         meta={"spread_start_x_m": 0.0, "spread_end_x_m": 30 * A})
+
+
+def test_packing_profile_shows_where_the_layer_levels_off(lattice):
+    st = _thinned_lattice(lattice, 15)
+    edges, phi = packing_profile(st, None, bins=10)             # 3 cells per bin: whole spheres
+    np.testing.assert_allclose(edges, np.linspace(0.0, 30 * A, 11), rtol=0, atol=1e-15)
+    expect = np.where(np.arange(10) < 5, 2 / 3, 1.0) * math.pi / 6
+    np.testing.assert_allclose(phi, expect, rtol=1e-9)
+    # the region past a run-in of the thin part sees only the full packing
+    q = analyze_layer(st, None, margin_fraction=0.1, run_in_m=15 * A)
+    assert q.packing_fraction == pytest.approx(math.pi / 6, rel=1e-9)
+    with pytest.raises(InputError, match="bins"):
+        packing_profile(st, None, bins=0)
 
 
 def test_square_monolayer_surface_and_bare_fraction():

@@ -44,7 +44,8 @@ def run(args) -> int:
     sp = case.spreading
     bed = {**STUDY_BED, **sp.case}
     bed_mm = f"{bed['bed_length_m'] * 1e3:g} x {bed['bed_width_m'] * 1e3:g} mm"
-    print(f"PEEK demo study: spreading t = {sp.thicknesses_mm} mm at 0.2 m/s on a {bed_mm} bed, then sintering")
+    speed = (sp.speeds_m_s or [0.2])[0]
+    print(f"PEEK demo study: spreading t = {sp.thicknesses_mm} mm at {speed:g} m/s on a {bed_mm} bed, then sintering")
     study = run_study(case, args.out, workers=args.workers, progress=not args.quiet, overwrite=args.overwrite)
     print(f"study finished in {study['wall_s']:.0f} s")
     print_study(study)
@@ -52,5 +53,5 @@ def run(args) -> int:
         why = study["spreading"]["window"].get("reason") or "every layer failed a criterion"
         print(f"The demo ({bed_mm} bed, {sp.seeds} seed per thickness) gave no acceptable layer ({why}); "
               "for a layer window to trust run "
-              "`pbfwindow study --workers 2` (the METHOD design, 3 seeds on the study bed, about 25 min on 2 cores).")
+              "`pbfwindow study --workers 2` (the METHOD design, 3 seeds on the study bed, about 1-1.5 h on 2 cores).")
     return 0

@@ -33,6 +33,8 @@ def add_arguments(p):
     p.add_argument("--grid", type=_grid, default=(3, 3), help="sub-regions NXxNY (default 3x3)")
     p.add_argument("--margin-fraction", type=arg_number(), default=0.2,
                    help="fraction of the spread length excluded at each end (default 0.2)")
+    p.add_argument("--run-in-mm", type=arg_number(ge=0), default=0.0,
+                   help="exclude at least this much of the spread's start: the roller's run-in (default 0)")
     p.add_argument("--height-step-um", type=arg_number(gt=0), default=None,
                    help="height-map grid step in µm (default 1/4 of the median particle radius)")
     p.add_argument("--roller-x-mm", type=arg_number(), default=None,
@@ -44,7 +46,7 @@ def run(args) -> int:
     step = None if args.height_step_um is None else require_positive("--height-step-um", args.height_step_um) * 1e-6
     state = ParticleState.load(args.state, require_complete=True)
     q = analyze_layer(state, args.material, grid=args.grid, height_map_step_m=step,
-                      margin_fraction=args.margin_fraction)
+                      margin_fraction=args.margin_fraction, run_in_m=args.run_in_mm * 1e-3)
     rx = None if args.roller_x_mm is None else args.roller_x_mm * 1e-3
     rr = None if args.roller_diameter_mm is None else require_positive("--roller-diameter-mm",
                                                                        args.roller_diameter_mm) * 0.5e-3

@@ -35,6 +35,9 @@ def add_arguments(p):
                    help="add seeds to a point until the 95 %% half-width of its mean density is <= this")
     p.add_argument("--max-seeds", type=arg_int(ge=2, le=100), default=12,
                    help="cap of seeds per point with --target-halfwidth-g-cm3")
+    p.add_argument("--run-in-mm", type=arg_number(ge=0), default=None,
+                   help="measure every layer from this far along the spread on (the roller's run-in; "
+                        "default: the study's region, see spreading_profile_x.png)")
     p.add_argument("--out", default="spreading-out", metavar="DIR")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the results of another case in --out (default: refuse them)")
@@ -71,7 +74,8 @@ def run(args) -> int:
                               thicknesses_mm=args.thicknesses_mm, case=case_overrides(args), out_dir=args.out,
                               scheduler=sched, workers=args.workers, progress=not args.quiet,
                               overwrite=args.overwrite, bulk_density_kg_m3=bulk_density_arg(args.bulk_density),
-                              target_halfwidth_g_cm3=args.target_halfwidth_g_cm3, max_seeds=args.max_seeds)
+                              target_halfwidth_g_cm3=args.target_halfwidth_g_cm3, max_seeds=args.max_seeds,
+                              layer_region=None if args.run_in_mm is None else {"run_in_m": args.run_in_mm * 1e-3})
     print(f"{len(res.rows)} runs in {res.wall_s:.0f} s ({res.reused} reused, {len(res.failed)} failed)")
     if res.bulk_density is not None:
         print_bulk_density(res.bulk_density)

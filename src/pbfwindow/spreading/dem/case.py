@@ -57,8 +57,8 @@ class SpreadCase(BaseModel):
     # steady pile: the heap in front of the roller holds the dose of this much roller travel
     # (extra powder, beyond the dose of the travel), and the travel's dose is poured onto it
     # as the roller advances, so the heap keeps its size along the bed and does not grow
-    # with it; None: the whole dose is one heap before spreading
-    steady_pile_m: Number(gt=0, le=0.2, optional=True) = None
+    # with it; None or 0: the whole dose is one heap before spreading
+    steady_pile_m: Number(ge=0, le=0.2, optional=True) = None
     # layers spread onto layers: after each pass the platform drops by the layer thickness
     # and the next pass spreads a fresh dose onto the previous layers (held, woken like
     # frozen bodies); the measured layer is the last one
@@ -66,6 +66,8 @@ class SpreadCase(BaseModel):
 
     @model_validator(mode="after")
     def _geometry(self):
+        if self.steady_pile_m == 0:        # a TOML file cannot say None: 0 is "one heap"
+            self.steady_pile_m = None
         if self.layer_thickness_m >= 0.5 * self.roller_diameter_m:
             raise ValueError(f"layer_thickness_m {self.layer_thickness_m} must be well below "
                              f"the roller radius {0.5 * self.roller_diameter_m}")

@@ -10,7 +10,9 @@ Definitions (reported with every result):
   wall, where the two coincide).  Layer powder that sinks into the valleys of a
   particle base below z_lo is outside the slab.
 * **Central stable region.**  In x: the spread extent [x_s, x_e] shrunk by
-  `margin_fraction` (default 0.2) of its length at each end.  x_s, x_e are the
+  `margin_fraction` (default 0.2) of its length at each end, and at the start by at
+  least `run_in_m` (default 0): the roller's run-in, the length of spread over which
+  the layer is still building up (measured with `packing_profile`).  x_s, x_e are the
   state's meta `spread_start_x_m` / `spread_end_x_m` when the DEM run recorded
   them; otherwise the x-range covered by layer powder (non-base spheres reaching
   into the slab); x_e is also cut at meta `roller_x_m` (the roller's final
@@ -61,7 +63,8 @@ DEFINITIONS = {
                             "else state.substrate_z_m",
     "layer_upper_boundary": "base_top_m + layer_thickness_m (the roller gap)",
     "central_region_x": "spread extent (meta spread_start_x_m/spread_end_x_m, else x-range of layer "
-                        "powder, cut at meta roller_x_m) shrunk by margin_fraction of its length at each end",
+                        "powder, cut at meta roller_x_m) shrunk by margin_fraction of its length at each end "
+                        "and at the start by at least run_in_m (the roller's run-in)",
     "central_region_y": "full periodic box width",
     "subregion_numbering": "Omega_k, k = 1 + ix + nx*iy (x = spreading direction first)",
     "boundary_spheres": "mass split by the exact sphere-box intersection volume; y-periodic images counted",
@@ -144,6 +147,7 @@ class LayerQuality:
     n_base_particles: int
     material: str | None = None
     margin_fraction: float = 0.2
+    run_in_m: float = 0.0
     warnings: list[str] = field(default_factory=list)
     height_map_x_m: np.ndarray = field(default=None, repr=False)
     height_map_y_m: np.ndarray = field(default=None, repr=False)
@@ -174,7 +178,7 @@ class LayerQuality:
                 "y_min_m": self.region_y_m[0], "y_max_m": self.region_y_m[1],
                 "z_min_m": self.layer_z_m[0], "z_max_m": self.layer_z_m[1],
                 "spread_start_x_m": self.spread_x_m[0], "spread_end_x_m": self.spread_x_m[1],
-                "margin_fraction": self.margin_fraction,
+                "margin_fraction": self.margin_fraction, "run_in_m": self.run_in_m,
                 "grid_nx": self.grid[0], "grid_ny": self.grid[1],
             },
             "subregions": [s.to_dict() for s in self.subregions],
@@ -278,10 +282,12 @@ def layer_slab(state: ParticleState) -> tuple[float, float]:
     return z_lo, float(state.base_top_m) + float(state.layer_thickness_m)
 
 
-def central_region(state: ParticleState, margin_fraction: float = 0.2):
+def central_region(state: ParticleState, margin_fraction: float = 0.2, run_in_m: float = 0.0):
     """((x0, x1), (y0, y1), (spread_start, spread_end), period_y) of the central stable region."""
     if not 0.0 <= margin_fraction < 0.5:
         raise InputError("margin_fraction", margin_fraction, "must lie in [0, 0.5)")
+    if not (isinstance(run_in_m, (int, float)) and math.isfinite(run_in_m) and run_in_m >= 0.0):
+        raise InputError("run_in_m", run_in_m, "must be a finite number >= 0")
     z_lo, z_hi = layer_slab(state)
     layer = ~state.fixed
     pos, rad = state.position_m, state.radius_m
@@ -311,6 +317,10 @@ def central_region(state: ParticleState, margin_fraction: float = 0.2):
     if not xe > xs:
         raise InputError("particle state", (xs, xe), "spread extent in x is empty")
     m = margin_fraction * (xe - xs)
+    start = max(m, float(run_in_m))
+    if not xe - m > xs + start:
+        raise InputError("run_in_m", run_in_m, f"must leave a region: the spread is {xe - xs:.4g} m long "
+                         f"and its end margin {m:.4g} m")
     period = by1 - by0 if by1 > by0 else 0.0
     if period > 0.0:
         y = (by0, by1)
@@ -319,11 +329,32 @@ def central_region(state: ParticleState, margin_fraction: float = 0.2):
         y = (float(pos[sel, 1].min()), float(pos[sel, 1].max()))
         if not y[1] > y[0]:
             raise InputError("particle state", "box_m", "has no y width and the powder has no y extent")
-    return (xs + m, xe - m), y, (xs, xe), period
+    return (xs + start, xe - m), y, (xs, xe), period
+
+
+def packing_profile(state: ParticleState, material=None, bins: int = 10):
+    """(x bin edges (m), packing fraction per bin): the layer slab's packing along the spread
+    direction over the whole spread extent and the full width, no margins.  Where it levels
+    off is where the layer is stable: the run-in of the central region."""
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or not 1 <= bins <= 10000:
+        raise InputError("bins", bins, "must be an integer in [1, 10000]")
+    mat, _ = _resolve_material(material, state)
+    z_lo, z_hi = layer_slab(state)
+    _, (y0, y1), (xs, xe), period = central_region(state, 0.0)
+    pos = state.position_m.copy()
+    if period > 0:
+        pos[:, 1] = float(state.box_m[2]) + wrap(pos[:, 1] - float(state.box_m[2]), period)
+    edges = np.linspace(xs, xe, int(bins) + 1)
+    solid = species_solid_density(state, mat)
+    masses = region_masses(pos, state.radius_m, state.density_kg_m3, state.species,
+                           ~np.asarray(state.fixed, bool), edges, np.array([y0, y1]), z_lo, z_hi,
+                           period, n_species=len(solid))
+    vol = (xe - xs) / bins * (y1 - y0) * (z_hi - z_lo)
+    return edges, (masses / solid[None, None, :]).sum(axis=2)[:, 0] / vol
 
 
 def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 3),
-                  height_map_step_m=None, margin_fraction: float = 0.2,
+                  height_map_step_m=None, margin_fraction: float = 0.2, run_in_m: float = 0.0,
                   bare_tolerance_m=None, patch_diameter_m=None) -> LayerQuality:
     """Density, uniformity and surface profile of a spread layer (METHOD 2.3).
 
@@ -349,7 +380,7 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
     z_lo, z_hi = layer_slab(state)
     if not z_hi > z_lo:
         raise InputError("layer slab", (z_lo, z_hi), "top (base_top + thickness) must lie above the lower boundary")
-    (x0, x1), (y0, y1), spread, period = central_region(state, margin_fraction)
+    (x0, x1), (y0, y1), spread, period = central_region(state, margin_fraction, run_in_m)
     if region is not None:
         x0, x1, y0, y1 = _check_region(region)
         bx0, bx1, by0, by1 = (float(v) for v in state.box_m)
@@ -421,6 +452,6 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
         grid=(nx, ny), subregions=subs, density_mean_kg_m3=d_mean, density_sd_kg_m3=d_sd,
         packing_fraction=pf, solid_density_kg_m3=solid_eff, tap_density_kg_m3=tap, surface=surface,
         n_layer_particles=int(layer.sum()), n_base_particles=int((~layer).sum()),
-        material=None if mat is None else mat.key, margin_fraction=margin_fraction,
+        material=None if mat is None else mat.key, margin_fraction=margin_fraction, run_in_m=float(run_in_m),
         height_map_x_m=hx, height_map_y_m=hy, height_map_m=hm, warnings=warn,
     )
