@@ -6,7 +6,7 @@ from importlib import resources
 
 from ...schema import arg_int
 from ...sintering.track import run_sinter
-from ...spreading.study import STUDY_BED
+from ...spreading.study import STUDY_BED, THICKNESS_STUDY_SPEED_M_S
 from ...study.study import StudyCase, run_study
 from ._common import WORKERS_MAX, print_window
 from .study import print_study
@@ -44,7 +44,7 @@ def run(args) -> int:
     sp = case.spreading
     bed = {**STUDY_BED, **sp.case}
     bed_mm = f"{bed['bed_length_m'] * 1e3:g} x {bed['bed_width_m'] * 1e3:g} mm"
-    speed = (sp.speeds_m_s or [0.2])[0]
+    speed = (sp.speeds_m_s or [THICKNESS_STUDY_SPEED_M_S])[0]
     print(f"PEEK demo study: spreading t = {sp.thicknesses_mm} mm at {speed:g} m/s on a {bed_mm} bed, then sintering")
     study = run_study(case, args.out, workers=args.workers, progress=not args.quiet, overwrite=args.overwrite)
     print(f"study finished in {study['wall_s']:.0f} s")

@@ -341,16 +341,31 @@ def packing_profile(state: ParticleState, material=None, bins: int = 10):
     mat, _ = _resolve_material(material, state)
     z_lo, z_hi = layer_slab(state)
     _, (y0, y1), (xs, xe), period = central_region(state, 0.0)
+    edges = np.linspace(xs, xe, int(bins) + 1)
+    _, _, frac = _grid_fill(state, mat, _wrapped_positions(state, period), edges, np.array([y0, y1]),
+                            z_lo, z_hi, period)
+    return edges, frac[:, 0]
+
+
+def _wrapped_positions(state: ParticleState, period: float) -> np.ndarray:
+    """Sphere positions with y wrapped into the periodic box (a copy)."""
     pos = state.position_m.copy()
     if period > 0:
-        pos[:, 1] = float(state.box_m[2]) + wrap(pos[:, 1] - float(state.box_m[2]), period)
-    edges = np.linspace(xs, xe, int(bins) + 1)
+        by0 = float(state.box_m[2])
+        pos[:, 1] = by0 + wrap(pos[:, 1] - by0, period)
+    return pos
+
+
+def _grid_fill(state: ParticleState, mat, pos, xe, ye, z_lo: float, z_hi: float, period: float):
+    """(mass kg, density kg/m3, solid fraction) of the layer powder in each box of the equal
+    xe x ye grid spanning the slab: exact sphere-box volumes, each species over its solid density."""
+    nx, ny = len(xe) - 1, len(ye) - 1
     solid = species_solid_density(state, mat)
     masses = region_masses(pos, state.radius_m, state.density_kg_m3, state.species,
-                           ~np.asarray(state.fixed, bool), edges, np.array([y0, y1]), z_lo, z_hi,
-                           period, n_species=len(solid))
-    vol = (xe - xs) / bins * (y1 - y0) * (z_hi - z_lo)
-    return edges, (masses / solid[None, None, :]).sum(axis=2)[:, 0] / vol
+                           ~np.asarray(state.fixed, bool), xe, ye, z_lo, z_hi, period, n_species=len(solid))
+    vol = (xe[-1] - xe[0]) / nx * (ye[-1] - ye[0]) / ny * (z_hi - z_lo)
+    mass = masses.sum(axis=2)
+    return mass, mass / vol, (masses / solid[None, None, :]).sum(axis=2) / vol
 
 
 def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 3),
@@ -390,19 +405,10 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
         if bx1 > bx0 and (x0 < bx0 - 1e-12 * (bx1 - bx0) or x1 > bx1 + 1e-12 * (bx1 - bx0)):
             raise InputError("region", region, f"x range must lie inside the box [{bx0:g}, {bx1:g}] m")
     layer = ~np.asarray(state.fixed, bool)
-    pos = state.position_m.copy()
-    if period > 0:
-        by0 = float(state.box_m[2])
-        pos[:, 1] = by0 + wrap(pos[:, 1] - by0, period)
+    pos = _wrapped_positions(state, period)
     xe = np.linspace(x0, x1, nx + 1)
     ye = np.linspace(y0, y1, ny + 1)
-    solid = species_solid_density(state, mat)
-    masses = region_masses(pos, state.radius_m, state.density_kg_m3, state.species, layer,
-                           xe, ye, z_lo, z_hi, period, n_species=len(solid))
-    vol = (x1 - x0) / nx * (y1 - y0) / ny * (z_hi - z_lo)
-    mass = masses.sum(axis=2)                       # (nx, ny)
-    dens = mass / vol
-    frac = (masses / solid[None, None, :]).sum(axis=2) / vol
+    mass, dens, frac = _grid_fill(state, mat, pos, xe, ye, z_lo, z_hi, period)      # (nx, ny)
     subs = []
     for iy in range(ny):
         for ix in range(nx):
