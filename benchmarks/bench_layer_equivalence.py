@@ -37,34 +37,30 @@ def _value(text: str):
 
 def _run(job: dict) -> dict:
     os.environ["NUMBA_NUM_THREADS"] = "1"
-    from pbfwindow.spreading.dem import SpreadCase, spread
-    from pbfwindow.spreading.dem.engine import BlowUpError
-    from pbfwindow.spreading.study import BLOWUP_RETRIES, study_cases, layer_metrics
+    from pbfwindow.spreading.dem import SpreadCase
+    from pbfwindow.spreading.study import layer_metrics, spread_retrying, study_cases
 
-    c = study_cases("peek", [(job["u"], job["t"])], 1, job["case"])[0]
-    case = SpreadCase.build(**dict(c, seed=job["seed"]))
-    done, ran = Path(job["dir"]) / "result.json", Path(job["dir"]) / "summary.json"
+    c = dict(study_cases("peek", [(job["u"], job["t"])], 1, job["case"])[0], seed=job["seed"])
+    done = Path(job["dir"]) / "result.json"
 
     def same(a: dict) -> bool:       # the time step safety may have been halved by a retry
-        b = json.loads(json.dumps(case.model_dump()))
+        b = json.loads(json.dumps(SpreadCase.build(**c).model_dump()))
         return {k: v for k, v in a.items() if k != "time_step_safety"} == \
             {k: v for k, v in b.items() if k != "time_step_safety"}
 
     # a finished run of the very same case (under any variant's name) is reused: compared with
-    # the case the run wrote, not rebuilt from today's defaults
-    if done.is_file() and ran.is_file() and same(json.loads(ran.read_text()).get("case") or {}):
-        return dict(json.loads(done.read_text()), variant=job["variant"], case=job["case"], dir=job["dir"])
+    # the case the run wrote (in the folder that ran, _dtN after a retry), not rebuilt from today's defaults
+    if done.is_file():
+        old = json.loads(done.read_text())
+        ran = Path(old.get("run_dir", job["dir"])) / "summary.json"
+        if ran.is_file() and same(json.loads(ran.read_text()).get("case") or {}):
+            return dict(old, variant=job["variant"], case=job["case"], dir=job["dir"])
     t0 = time.perf_counter()
-    for attempt in range(BLOWUP_RETRIES + 1):     # as the study: a blow-up is rerun at half the step
-        try:
-            res = spread(case, job["dir"], progress=False, overwrite=True)
-            break
-        except BlowUpError:
-            if attempt == BLOWUP_RETRIES:
-                raise
-            case = case.model_copy(update={"time_step_safety": case.time_step_safety / 2})
+    res, _, run_dir, attempt = spread_retrying(c, job["dir"])    # as the study: a blow-up reruns at half the step
     out = dict(job, wall_s=time.perf_counter() - t0, moving_sphere_steps=res.summary["moving_sphere_steps"],
-               time_step_s=res.summary["time_step_s"], retries=attempt, **layer_metrics(res.layer, "peek"))
+               time_step_s=res.summary["time_step_s"], retries=attempt, run_dir=run_dir,
+               **layer_metrics(res.layer, "peek"))
+    Path(job["dir"]).mkdir(parents=True, exist_ok=True)
     done.write_text(json.dumps(out))
     return out
 

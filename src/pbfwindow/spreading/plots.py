@@ -14,6 +14,7 @@ from ..errors import InputError
 from ..io import inside, write_json
 from ..io import out_dir as make_out_dir
 from ..plotting import Figure, save_png
+from .layer.quality import measured_span
 from .window import SpreadingWindow, aggregate_seeds, describe_criteria, spreading_rows, spreading_window
 
 
@@ -75,9 +76,8 @@ def plot_packing_along_x(profiles: list[list], region, path) -> str:
             ax.fill_between(xc, [a.min() for a in v], [a.max() for a in v], color=line.get_color(), alpha=0.12)
             xe = (keys[0][0], keys[-1][1])
         if xe is not None:
-            length = xe[1] - xe[0]
-            start = xe[0] + max(region.margin_fraction * length, region.run_in_m * 1e3)
-            ax.axvspan(start, xe[1] - region.margin_fraction * length, color="0.5", alpha=0.1, lw=0)
+            start, end = measured_span(*xe, region.margin_fraction, region.run_in_m * 1e3)
+            ax.axvspan(start, end, color="0.5", alpha=0.1, lw=0)
             ax.axvline(start, color="0.3", ls="--", lw=1)
             ax.set_xlim(*xe)
         ax.set_title(m)

@@ -133,24 +133,28 @@ def spread_and_analyze(task: dict) -> dict:
     if task.get("engine", "builtin") == "lammps":
         case, res = _spread_lammps(task)
         return _row(res["layer"], res["summary"], case, t0, task["run_dir"], 0)
+    res, case, run_dir, attempt = spread_retrying(task["case"], task["run_dir"])
+    return _row(res.layer, res.summary, case, t0, run_dir, attempt)
+
+
+def spread_retrying(case: dict, run_dir) -> tuple[dem.SpreadResult, SpreadCase, str, int]:
+    """dem.spread of one case (resumed where its folder holds a checkpoint), retried on a
+    blow-up (a particle wedged between roller and base at too coarse a step) from scratch at
+    half the time step, in run_dir_dt2, _dt4, ..., BLOWUP_RETRIES times; then PointFailed.
+    Returns (result, the case that ran, its folder, retries)."""
     errors = []
     for attempt in range(BLOWUP_RETRIES + 1):
-        # a blow-up (a particle wedged between roller and base at too coarse a step) is
-        # retried from scratch at half the time step, then reported
-        c = dict(task["case"])
+        c = dict(case)
         c["time_step_safety"] = c.get("time_step_safety", SpreadCase.model_fields["time_step_safety"].default) \
             / 2 ** attempt
-        case = SpreadCase.build(**c)
-        run_dir = task["run_dir"] if attempt == 0 else f"{task['run_dir']}_dt{2 ** attempt}"
+        ran = SpreadCase.build(**c)
+        folder = str(run_dir) if attempt == 0 else f"{run_dir}_dt{2 ** attempt}"
         try:
-            res = dem.spread(case, run_dir, resume=True, overwrite=True, progress=False)
-            break
+            return dem.spread(ran, folder, resume=True, overwrite=True, progress=False), ran, folder, attempt
         except BlowUpError as exc:
-            errors.append(f"safety {case.time_step_safety:g}: {exc}")
-    else:
-        raise PointFailed(f"u = {case.speed_m_s} m/s, t = {case.layer_thickness_m * 1e3:g} mm, "
-                          f"seed {case.seed}: " + "; ".join(errors)) from None
-    return _row(res.layer, res.summary, case, t0, run_dir, attempt)
+            errors.append(f"safety {ran.time_step_safety:g}: {exc}")
+    raise PointFailed(f"u = {ran.speed_m_s} m/s, t = {ran.layer_thickness_m * 1e3:g} mm, "
+                      f"seed {ran.seed}: " + "; ".join(errors)) from None
 
 
 def _spread_lammps(task: dict):

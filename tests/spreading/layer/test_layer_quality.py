@@ -98,9 +98,12 @@ def test_run_in_moves_the_start_of_the_central_region_only(lattice):
     assert q.to_dict()["region"]["run_in_m"] == pytest.approx(5e-4)
     q1 = analyze_layer(st, None, margin_fraction=0.2, run_in_m=0.1e-3)
     assert q1.region_x_m == pytest.approx((2e-4, 8e-4))         # a run-in inside the margin changes nothing
-    for bad in (0.8e-3, -1e-4, float("nan")):
+    for bad in (0.8e-3, -1e-4, float("nan"), True, "0.5e-3"):
         with pytest.raises(InputError, match="run_in_m"):
             analyze_layer(st, None, run_in_m=bad)
+    q2 = analyze_layer(st, None, margin_fraction=0.2, run_in_m=np.float32(0.5e-3))   # numpy scalars pass
+    assert q2.region_x_m == pytest.approx((5e-4, 8e-4), rel=1e-6)
+    assert analyze_layer(st, None, margin_fraction=0.2, run_in_m=np.int64(0)).region_x_m == q1.region_x_m
 
 
 def _thinned_lattice(lattice, x_cells):

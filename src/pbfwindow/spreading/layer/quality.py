@@ -47,6 +47,7 @@ Definitions (reported with every result):
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -286,7 +287,8 @@ def central_region(state: ParticleState, margin_fraction: float = 0.2, run_in_m:
     """((x0, x1), (y0, y1), (spread_start, spread_end), period_y) of the central stable region."""
     if not 0.0 <= margin_fraction < 0.5:
         raise InputError("margin_fraction", margin_fraction, "must lie in [0, 0.5)")
-    if not (isinstance(run_in_m, (int, float)) and math.isfinite(run_in_m) and run_in_m >= 0.0):
+    if isinstance(run_in_m, bool) or not (isinstance(run_in_m, numbers.Real) and math.isfinite(run_in_m)
+                                          and run_in_m >= 0.0):
         raise InputError("run_in_m", run_in_m, "must be a finite number >= 0")
     z_lo, z_hi = layer_slab(state)
     layer = ~state.fixed
@@ -316,11 +318,10 @@ def central_region(state: ParticleState, margin_fraction: float = 0.2, run_in_m:
         xs, xe = max(xs, bx0), min(xe, bx1)
     if not xe > xs:
         raise InputError("particle state", (xs, xe), "spread extent in x is empty")
-    m = margin_fraction * (xe - xs)
-    start = max(m, float(run_in_m))
-    if not xe - m > xs + start:
+    x0, x1 = measured_span(xs, xe, margin_fraction, float(run_in_m))
+    if not x1 > x0:
         raise InputError("run_in_m", run_in_m, f"must leave a region: the spread is {xe - xs:.4g} m long "
-                         f"and its end margin {m:.4g} m")
+                         f"and its end margin {margin_fraction * (xe - xs):.4g} m")
     period = by1 - by0 if by1 > by0 else 0.0
     if period > 0.0:
         y = (by0, by1)
@@ -329,7 +330,14 @@ def central_region(state: ParticleState, margin_fraction: float = 0.2, run_in_m:
         y = (float(pos[sel, 1].min()), float(pos[sel, 1].max()))
         if not y[1] > y[0]:
             raise InputError("particle state", "box_m", "has no y width and the powder has no y extent")
-    return (xs + start, xe - m), y, (xs, xe), period
+    return (x0, x1), y, (xs, xe), period
+
+
+def measured_span(xs: float, xe: float, margin_fraction: float, run_in: float) -> tuple[float, float]:
+    """(start, end) of the measured region on a spread from xs to xe (any one length unit):
+    a margin off the end, and a start past both the margin and the roller's run-in."""
+    m = margin_fraction * (xe - xs)
+    return xs + max(m, run_in), xe - m
 
 
 def packing_profile(state: ParticleState, material=None, bins: int = 10):
