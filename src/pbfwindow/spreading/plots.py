@@ -89,6 +89,31 @@ def plot_packing_along_x(profiles: list[list], region, path) -> str:
     return str(save_png(fig, path, dpi=120))
 
 
+def plot_layer_index(study, path) -> str:
+    """Packing, density SD of the sub-regions and Sq against the layer index (mean over the
+    seeds, bars: 95 % interval), with the packing's least-squares drift: the layer-index study
+    (spreading.layer_index.LayerIndexStudy)."""
+    panels = (("packing_fraction", "packing fraction"), ("density_sd_g_cm3", "density SD of the sub-regions (g/cm³)"),
+              ("surface_sq_um", "Sq (µm)"))
+    ks = [lv.layer_index for lv in study.levels]
+    fig = Figure(figsize=(12.0, 3.6))
+    axes = fig.subplots(1, len(panels))
+    for ax, (key, label) in zip(axes, panels):
+        err = [lv.ci95[key] if np.isfinite(lv.ci95[key]) else 0.0 for lv in study.levels]
+        ax.errorbar(ks, [lv.mean[key] for lv in study.levels], yerr=err, marker="o", capsize=3)
+        ax.set_xlabel("layer index (1: onto the base)")
+        ax.set_ylabel(label)
+        ax.set_xticks(ks)
+    d = study.packing_drift_per_layer
+    x = np.array([ks[0], ks[-1]], float)
+    axes[0].plot(x, d.intercept + d.slope * x, "k--", lw=1,
+                 label=f"drift {d.slope:+.4f} [{d.ci95_low:+.4f}, {d.ci95_high:+.4f}] / layer")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{study.material}: {study.layers} layers spread onto each other, u {study.speed_m_s:g} m/s, "
+                 f"t {study.layer_thickness_mm:g} mm, {study.seeds} seeds")
+    return str(save_png(fig, path, dpi=120))
+
+
 def _edges(vals, default_half):
     v = np.array(sorted(vals), float)
     if len(v) == 1:
