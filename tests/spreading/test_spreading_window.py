@@ -59,7 +59,13 @@ def test_default_criteria_give_the_known_optimal_thickness():
                                                    (0.2, 0.14), (0.2, 0.15)]
     assert w.criteria.d50_um == pytest.approx(46.702)          # from the material
     assert w.reason is None
+    assert not w.open_at_thin_end                                     # 0.10 and 0.11 were tested and fail
     json.dumps(w.model_dump())                                        # JSON-able
+    # with the thin layers dropped, 0.12 is the thinnest tested: the table does not bound the window below
+    thick_only = spreading_window([r for r in table() if r["layer_thickness_mm"] >= 0.12])
+    assert thick_only.optimal_thickness_mm == pytest.approx(0.12) and thick_only.open_at_thin_end
+    none = spreading_window(table(), {"sq_max_fraction_of_thickness": 0.01})   # Sq 10 um > t / 100 everywhere
+    assert none.optimal_thickness_mm is None and not none.open_at_thin_end
 
 
 def test_criteria_move_the_optimum():

@@ -32,8 +32,10 @@ def test_study_end_to_end(tmp_path, coarse_material, tiny_case, loose_criteria):
     # the trends with their intervals, the bootstrap shares and the relative densities are reported
     assert "Trends (METHOD 2.3)" in html and "bootstrap resamples" in html and "relative_density" in html
     assert saved["spreading"]["trends"]["trends"] and saved["spreading"]["rows"][0]["relative_density"] > 0
-    # both beds have a window at the optimal thickness; nothing went wrong
-    assert study["notes"] == []
+    # both beds have a window at the optimal thickness; nothing went wrong, and the one note says
+    # that 0.15 mm, the thinnest layer tested, leaves the window open below
+    assert len(study["notes"]) == 1 and "thinnest tested" in study["notes"][0]
+    assert saved["spreading"]["window"]["open_at_thin_end"]
     windows = {}
     for name in ("measured", "tap"):
         s2 = study["sintering"][name]

@@ -32,7 +32,9 @@ A point (u, t) is acceptable when its seed means pass every criterion of
 
 The optimal thickness is the smallest acceptable thickness at the chosen speed:
 the given speed_m_s, else the speed with the most thicknesses tested among those
-with an acceptable point (ties: the fastest, the most productive).  When no
+with an acceptable point (ties: the fastest, the most productive).  When it is the
+thinnest thickness tested there, `open_at_thin_end` says so: the table does not bound
+the window below it.  When no
 point passes, optimal_thickness_mm is None and `reason` says why.
 
 The rows are checked by `SpreadingRow`; the result is a `SpreadingWindow`
@@ -144,6 +146,9 @@ class SpreadingWindow(Record):
     density_mean_g_cm3: Optional[float] = None
     relative_density: Optional[float] = None         # of the optimal layer: density / rho_bulk,DEM (if known)
     reason: Optional[str] = None                     # why there is no optimal thickness
+    # the optimal thickness is the thinnest tested at its speed: the table does not bound the
+    # window's thin end, and a thinner layer may pass too (test thinner layers to find it)
+    open_at_thin_end: bool = False
     points: list[dict[str, Any]] = []
 
 
@@ -330,7 +335,9 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
         t_opt = best["layer_thickness_mm"]
         pf, rho = best["packing_fraction_mean"], best["density_mean_g_cm3_mean"]
         rel = best.get("relative_density_mean")
+        thin_open = t_opt <= min(p["layer_thickness_mm"] for p in per_speed[u_opt]) + _TOL
     else:
+        thin_open = False
         t_opt = pf = rho = rel = None
         fails = []
         for p in per_speed[u_opt]:
@@ -341,5 +348,5 @@ def spreading_window(rows: Iterable[Mapping], criteria=None, *, material: str | 
                   + f" ({describe_criteria(crit)})")
     return SpreadingWindow(material=material, criteria=crit, acceptable=acceptable, optimal_thickness_mm=t_opt,
                            speed_m_s=u_opt, packing_fraction=pf, density_mean_g_cm3=rho, relative_density=rel,
-                           reason=reason,
+                           reason=reason, open_at_thin_end=thin_open,
                            points=pts)

@@ -284,6 +284,10 @@ def sintering_stage(case: StudyCase, mat, win1: SpreadingWindow, rows1: list[dic
         notes.append(f"No acceptable layer: {win1.reason}. The sintering stage ran at the fallback "
                      f"thickness {t_opt} mm with the tap-density porosity.")
         pf = None
+    elif win1.open_at_thin_end:
+        notes.append(f"The optimal layer ({t_opt:g} mm) is the thinnest tested at {win1.speed_m_s:g} m/s: the "
+                     "spreading window may extend to thinner layers; add them to the thickness study "
+                     "([spreading] thicknesses_mm) to find where it closes.")
     variants, handoff = _variants(case, mat, pf, reference)
     stage2 = {}
     for name, porosity, why in variants:

@@ -111,6 +111,9 @@ def print_spreading_window(window: SpreadingWindow, label: str | None = None):
         rel = "" if w.relative_density is None else f" ({w.relative_density:.3f} x rho_bulk,DEM)"
         print(f"{head}optimal thickness {w.optimal_thickness_mm:g} mm at {w.speed_m_s:g} m/s, "
               f"packing fraction {w.packing_fraction:.3f}, density {w.density_mean_g_cm3:.3f} g/cm3{rel}")
+        if w.open_at_thin_end:
+            print(f"{head}  it is the thinnest layer tested at {w.speed_m_s:g} m/s: the window may extend "
+                  f"below it (add thinner layers, --thicknesses-mm, to find where it closes)")
     else:
         print(f"{head}no acceptable layer: {w.reason}")
 
