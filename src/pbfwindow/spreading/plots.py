@@ -93,10 +93,10 @@ def plot_layer_index(study, path) -> str:
     """Packing, density SD of the sub-regions and Sq against the layer index (mean over the
     seeds, bars: 95 % interval), with the packing's least-squares drift: the layer-index study
     (spreading.layer_index.LayerIndexStudy)."""
-    panels = (("packing_fraction", "packing fraction"), ("density_sd_g_cm3", "density SD of the sub-regions (g/cm³)"),
+    panels = (("packing_fraction", "packing fraction"), ("density_sd_g_cm3", "density SD of the 9 sub-regions (g/cm³)"),
               ("surface_sq_um", "Sq (µm)"))
     ks = [lv.layer_index for lv in study.levels]
-    fig = Figure(figsize=(12.0, 3.6))
+    fig = Figure(figsize=(12.0, 3.6), layout="constrained")
     axes = fig.subplots(1, len(panels))
     for ax, (key, label) in zip(axes, panels):
         err = [lv.ci95[key] if np.isfinite(lv.ci95[key]) else 0.0 for lv in study.levels]
