@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from pbfwindow.errors import InputError
@@ -75,6 +76,17 @@ def test_study_rows_window_and_resume(tmp_path, coarse_material, tiny_case, loos
                           margin_fraction=0.1, run_in_m=0.5e-3)
         assert r["density_mean_g_cm3"] == pytest.approx(q.density_mean_kg_m3 / 1000, rel=1e-12)
         assert r["region_run_in_m"] == 0.5e-3 and q.region_x_m[0] >= 0.5e-3
+    # the packing in depth over the measured region: 10 slices per run from the base to the
+    # roller gap, averaging to the row's packing (the slices tile the measured slab)
+    depth = list(csv.DictReader(open(tmp_path / "spreading_profile_z.csv")))
+    assert len(depth) == 4 * 10 and (tmp_path / "spreading_profile_z.png").is_file()
+    for r in moved.rows:
+        mine = [d for d in depth if float(d["seed"]) == r["seed"] and float(d["speed_m_s"]) == r["speed_m_s"]
+                and float(d["layer_thickness_mm"]) == r["layer_thickness_mm"]]
+        assert float(mine[0]["z_min_um"]) == 0.0
+        assert float(mine[-1]["z_max_um"]) == pytest.approx(r["layer_thickness_mm"] * 1e3, rel=1e-9)
+        assert np.mean([float(d["packing_fraction"]) for d in mine]) == pytest.approx(r["packing_fraction"],
+                                                                                      rel=1e-5)   # CSV: 6 digits
     with pytest.raises(InputError, match="run_in_m"):
         run_spreading_study(coarse_material, **dict(kw, layer_region={"run_in_m": -1.0}, overwrite=True))
 

@@ -89,6 +89,35 @@ def plot_packing_along_x(profiles: list[list], region, path) -> str:
     return str(save_png(fig, path, dpi=120))
 
 
+def plot_packing_in_depth(depth: list[list], path) -> str:
+    """Packing fraction of each slice of the measured region against its height above the
+    layer's base (mean over seeds, band: min-max of the seeds), one panel per material and one
+    line per design point: a band compacted under the roller gap, a loose bottom on the base.
+
+    depth: rows of spreading_profile_z.csv (study.PROFILE_Z_COLUMNS).
+    """
+    by = {}
+    for m, u, t, _seed, z0, z1, phi in depth:
+        by.setdefault(m, {}).setdefault((u, t), {}).setdefault((z0, z1), []).append(phi)
+    mats = sorted(by) or ["(none)"]
+    fig = Figure(figsize=(4.5 * len(mats), 5.0), layout="constrained")
+    axes = fig.subplots(1, len(mats), squeeze=False, sharey=True)[0]
+    for ax, m in zip(axes, mats):
+        for (u, t), slices in sorted(by.get(m, {}).items()):
+            keys = sorted(slices)
+            zc = [0.5 * (a + b) for a, b in keys]
+            v = [np.asarray(slices[k]) for k in keys]
+            line = ax.plot([a.mean() for a in v], zc, marker=".", lw=1, label=f"u {u:g} m/s, t {t:g} mm")[0]
+            ax.fill_betweenx(zc, [a.min() for a in v], [a.max() for a in v], color=line.get_color(), alpha=0.12)
+        ax.set_title(m)
+        ax.set_xlabel("packing fraction of the slice")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
+    axes[0].set_ylabel("height above the layer's base (µm; top: the roller gap)")
+    fig.suptitle("Packing in depth over the measured region", fontsize=10)
+    return str(save_png(fig, path, dpi=120))
+
+
 def plot_layer_index(study, path) -> str:
     """Packing, density SD of the sub-regions and Sq against the layer index (mean over the
     seeds, bars: 95 % interval), with the packing's least-squares drift: the layer-index study

@@ -30,7 +30,7 @@ from .lammps.run import LammpsRunError
 from .lammps.spread import spread_lammps
 from ..stats import seeds_to_add
 from .bulk_density import BulkDensityResult, BulkDensitySettings, plot_packing_profile, simulated_bulk_density
-from .layer import analyze_layer, packing_profile
+from .layer import analyze_layer, packing_profile, packing_profile_z
 from .window import SpreadingWindow, make_criteria
 
 #: METHOD 2.2: the reference design.
@@ -82,11 +82,13 @@ class LayerRegion(BaseModel):
 STUDY_LAYER_REGION = LayerRegion()
 #: bins of the packing profile along x (spreading_profile_x.csv / .png)
 PROFILE_BINS = 10
+#: slices of the packing profile in depth over the measured region (spreading_profile_z.csv / .png)
+PROFILE_Z_SLICES = 10
 #: a run that blows up is retried this many times, each at half the time step
 BLOWUP_RETRIES = 2
 
 #: what a spreading study writes in its folder besides its point store and runs
-STUDY_RESULTS = ("spreading.csv", "spreading_profile_x.csv", "spreading_window.json", "spreading_*.png", "trends.json",
+STUDY_RESULTS = ("spreading.csv", "spreading_profile_x.csv", "spreading_profile_z.csv", "spreading_window.json", "spreading_*.png", "trends.json",
                  "bulk_density_*.png")
 
 ROW_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "density_mean_g_cm3",
@@ -380,10 +382,12 @@ def run_spreading_study(material: str = "peek", *, design: str = "both", seeds: 
         criteria.setdefault("bulk_density_g_cm3", rho_bulk / 1000.0)
     cols = ROW_COLUMNS + (["relative_density"] if rho_bulk is not None else [])
     files = {"spreading_csv": str(write_csv(inside(root, "spreading.csv"), cols, [[r[c] for c in cols] for r in rows]))}
-    profiles = packing_profiles(rows)
+    profiles, depth = packing_profiles(rows, region)
     files["profile_csv"] = str(write_csv(inside(root, "spreading_profile_x.csv"), PROFILE_COLUMNS, profiles))
-    from .plots import plot_packing_along_x, write_window_report   # matplotlib: imported when drawn
+    files["profile_z_csv"] = str(write_csv(inside(root, "spreading_profile_z.csv"), PROFILE_Z_COLUMNS, depth))
+    from .plots import plot_packing_along_x, plot_packing_in_depth, write_window_report   # matplotlib: when drawn
     files["profile_png"] = plot_packing_along_x(profiles, region, inside(root, "spreading_profile_x.png"))
+    files["profile_z_png"] = plot_packing_in_depth(depth, inside(root, "spreading_profile_z.png"))
     files.update(write_window_report(rows, root, criteria, speed_m_s=choose_speed_m_s,
                                      material_models={mat.key: mat}))
     window = SpreadingWindow.model_validate(read_json(files["json"]))
@@ -462,19 +466,28 @@ def run_until_precise(make_tasks, tasks: list[dict], root, *, seeds: int, target
 
 PROFILE_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "x_min_mm", "x_max_mm",
                    "packing_fraction"]
+PROFILE_Z_COLUMNS = ["material", "speed_m_s", "layer_thickness_mm", "seed", "z_min_um", "z_max_um",
+                     "packing_fraction"]
 
 
-def packing_profiles(rows: list[dict], bins: int = PROFILE_BINS) -> list[list]:
-    """Rows of spreading_profile_x.csv: each run's packing in `bins` slices along the spread
-    (layer.packing_profile), from its layer.npz."""
-    out = []
+def packing_profiles(rows: list[dict], region: LayerRegion | None = None, bins: int = PROFILE_BINS,
+                     slices: int = PROFILE_Z_SLICES) -> tuple[list[list], list[list]]:
+    """Rows of spreading_profile_x.csv and spreading_profile_z.csv from each run's layer.npz:
+    its packing in `bins` slices along the spread (layer.packing_profile, whole spread), and
+    in `slices` slices of depth over the measured region (layer.packing_profile_z; heights
+    above the layer's base): where the layer is stable, and where in depth it is dense."""
+    region = as_layer_region(region)
+    along, depth = [], []
     for r in rows:
         layer = ParticleState.load(Path(r["run_dir"]) / "layer.npz")
-        edges, phi = packing_profile(layer, load_material(r["material"]), bins)
-        for k in range(len(phi)):
-            out.append([r["material"], r["speed_m_s"], r["layer_thickness_mm"], r["seed"],
-                        edges[k] * 1e3, edges[k + 1] * 1e3, float(phi[k])])
-    return out
+        mat = load_material(r["material"])
+        key = [r["material"], r["speed_m_s"], r["layer_thickness_mm"], r["seed"]]
+        edges, phi = packing_profile(layer, mat, bins)
+        along += [key + [edges[k] * 1e3, edges[k + 1] * 1e3, float(phi[k])] for k in range(len(phi))]
+        z, phi = packing_profile_z(layer, mat, slices=slices, margin_fraction=region.margin_fraction,
+                                   run_in_m=region.run_in_m)
+        depth += [key + [(z[k] - z[0]) * 1e6, (z[k + 1] - z[0]) * 1e6, float(phi[k])] for k in range(len(phi))]
+    return along, depth
 
 
 def with_relative_density(rows: list[dict], bulk_density_kg_m3: float | None) -> list[dict]:

@@ -337,7 +337,9 @@ def _spreading_statistics_section(sp: dict) -> str:
     for key, cap in (("trends_png", "trends with 95 % intervals and least-squares fits"),
                      ("bootstrap_png", "optimal thickness over bootstrap resamples"),
                      ("profile_png", "packing along the spread: the layers are measured where it has levelled "
-                                     "off (shaded region)")):
+                                     "off (shaded region)"),
+                     ("profile_z_png", "packing in depth over the measured region: where in the layer the "
+                                       "powder is dense (e.g. under the roller gap) or loose")):
         if key in sp.get("files", {}):
             parts.append(_img(sp["files"][key], cap))
     counts = sp.get("seeds_per_point") or {}

@@ -30,16 +30,17 @@ def test_layer_command_writes_json_and_pictures(lattice, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["layer", str(path), "--out", str(out), "--grid", "3x3"]) == 0
     printed = capsys.readouterr().out
-    assert "density" in printed and "Sq" in printed
+    assert "density" in printed and "Sq" in printed and "packing in depth" in printed
     data = json.loads((out / "layer.json").read_text())
     q = analyze_layer(st, "peek")
     assert data["density_mean_g_cm3"] == pytest.approx(q.density_mean_kg_m3 / 1000, rel=1e-12)
     assert data["material"] == "peek" and len(data["subregions"]) == 9
+    assert [p["packing_fraction"] for p in data["packing_z"]] == pytest.approx(q.packing_z, rel=1e-12)
     for key in ("packing_fraction", "tap_density_ratio", "density_sd_g_cm3"):
         assert data[key] is not None
     assert set(data["surface"]) >= {"sa_um", "sq_um", "peak_to_valley_um", "bare_fraction"}
     for name in ("layer_top_view.png", "layer_cross_section.png", "layer_densities.png",
-                 "layer_velocity.png"):
+                 "layer_velocity.png", "layer_packing_z.png"):
         assert (out / name).read_bytes()[:8] == PNG
         assert data["figures"]
     assert not [p for p in out.iterdir() if p.name.startswith(".")]      # no temp files left

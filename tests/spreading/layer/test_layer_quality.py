@@ -132,6 +132,45 @@ def test_packing_profile_shows_where_the_layer_levels_off(lattice):
         packing_profile(st, None, bins=0)
 
 
+def _cap_volume(r, za, zb):
+    """Volume of a sphere (radius r, centre 0) between the planes z = za and z = zb."""
+    za, zb = max(za, -r), min(zb, r)
+    return 0.0 if zb <= za else math.pi * (r * r * (zb - za) - (zb ** 3 - za ** 3) / 3)
+
+
+def test_packing_in_depth_of_one_lattice_plane_is_its_sphere_slices(lattice):
+    # one plane of spheres centred at z = r, one per a x a cell, in a slab 3a = 6r high cut
+    # into 4 slices of 1.5 r: each slice holds the analytic slice of every sphere
+    st = lattice(z_layers=(0, 1), offset=(0.5 * A, 0.5 * A, 0.5 * A))
+    q = analyze_layer(st, None, region=(3 * A, 27 * A, 0, 9 * A), z_slices=4)
+    h = 1.5 * R
+    expect = [_cap_volume(R, k * h - R, (k + 1) * h - R) / (A * A * h) for k in range(4)]
+    np.testing.assert_allclose(q.packing_z, expect, rtol=1e-9, atol=1e-15)
+    assert expect[0] > expect[1] > 0 and expect[2] == 0
+    np.testing.assert_allclose(q.packing_z_edges_m, np.linspace(0, 6 * R, 5), rtol=0, atol=1e-18)
+    d = q.to_dict()["packing_z"]
+    assert [p["z_max_um"] for p in d] == pytest.approx([30, 60, 90, 120])
+    assert d[0]["packing_fraction"] == pytest.approx(expect[0], rel=1e-9)
+
+
+def test_packing_in_depth_averages_to_the_layer_packing_over_a_random_bed():
+    # the slices tile the slab, so their mean is the packing of the sub-regions, a fixed
+    # base below z_lo is left out of both, and the slice heights start at z_lo
+    rng = np.random.default_rng(5)
+    n, P = 800, 3e-4
+    pos = rng.uniform([0, 0, -2e-5], [1e-3, P, 1.2e-4], (n, 3))
+    rad = rng.uniform(5e-6, 1.5e-5, n)
+    fixed = pos[:, 2] < 0
+    st = ParticleState(position_m=pos, radius_m=rad, density_kg_m3=1300.0, fixed=fixed, box_m=(0, 1e-3, 0, P),
+                       substrate_z_m=-4e-5, base_top_m=0.0, layer_thickness_m=1e-4)
+    q = analyze_layer(st, None, region=(1e-4, 9e-4, 0, P), z_slices=7)
+    assert len(q.packing_z) == 7
+    assert np.mean(q.packing_z) == pytest.approx(q.packing_fraction, rel=1e-10)
+    assert q.to_dict()["packing_z"][0]["z_min_um"] == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(InputError, match="z_slices"):
+        analyze_layer(st, None, z_slices=0)
+
+
 def test_square_monolayer_surface_and_bare_fraction():
     # spheres of radius r on a square grid of pitch 2r resting on z_lo: covered area
     # pi/4, mean height (pi/4)(r + 2r/3) = 5 pi r / 12 above z_lo

@@ -37,6 +37,8 @@ def add_arguments(p):
                    help="exclude at least this much of the spread's start: the roller's run-in (default 0)")
     p.add_argument("--height-step-um", type=arg_number(gt=0), default=None,
                    help="height-map grid step in µm (default 1/4 of the median particle radius)")
+    p.add_argument("--z-slices", type=int, default=10,
+                   help="slices of the packing profile in depth, layer_packing_z.png (default 10)")
     p.add_argument("--roller-x-mm", type=arg_number(), default=None,
                    help="roller position for the velocity-field picture (default: meta roller_x_m)")
     p.add_argument("--roller-diameter-mm", type=arg_number(gt=0), default=None, help="roller diameter for the picture")
@@ -46,7 +48,8 @@ def run(args) -> int:
     step = None if args.height_step_um is None else require_positive("--height-step-um", args.height_step_um) * 1e-6
     state = ParticleState.load(args.state, require_complete=True)
     q = analyze_layer(state, args.material, grid=args.grid, height_map_step_m=step,
-                      margin_fraction=args.margin_fraction, run_in_m=args.run_in_mm * 1e-3)
+                      margin_fraction=args.margin_fraction, run_in_m=args.run_in_mm * 1e-3,
+                      z_slices=args.z_slices)
     rx = None if args.roller_x_mm is None else args.roller_x_mm * 1e-3
     rr = None if args.roller_diameter_mm is None else require_positive("--roller-diameter-mm",
                                                                        args.roller_diameter_mm) * 0.5e-3
@@ -63,6 +66,10 @@ def run(args) -> int:
     print(f"surface Sa {s['sa_um']:.2f} µm, Sq {s['sq_um']:.2f} µm, peak-to-valley "
           f"{s['peak_to_valley_um']:.1f} µm, see-through {100 * s['bare_fraction']:.2f} %, "
           f"bare patches {100 * s['bare_patch_fraction']:.2f} %")
+    pz = d["packing_z"]
+    print(f"packing in depth: {pz[0]['packing_fraction']:.3f} at the bottom, "
+          f"{max(p['packing_fraction'] for p in pz):.3f} at most, {pz[-1]['packing_fraction']:.3f} "
+          f"at the top ({len(pz)} slices of {pz[0]['z_max_um'] - pz[0]['z_min_um']:.1f} µm)")
     for w in q.warnings:
         print(f"warning: {w}")
     print(f"wrote {files['json']} and {len(files) - 1} pictures")

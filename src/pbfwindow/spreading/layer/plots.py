@@ -137,6 +137,23 @@ def plot_region_densities(quality: LayerQuality, path) -> str:
     return str(save_png(fig, path, dpi=130))
 
 
+def plot_packing_in_depth(quality: LayerQuality, path) -> str:
+    """Packing fraction of each slice of the slab against its height above the layer's base."""
+    z = (np.asarray(quality.packing_z_edges_m) - quality.layer_z_m[0]) * 1e6
+    phi = np.asarray(quality.packing_z)
+    fig = Figure(figsize=(4.5, 5), layout="constrained")
+    ax = fig.subplots()
+    ax.stairs(phi, z, orientation="horizontal", baseline=None, color="tab:blue", lw=1.5)
+    ax.axvline(quality.packing_fraction, color="k", lw=1, ls="--",
+               label=f"layer mean {quality.packing_fraction:.3f}")
+    ax.set_xlabel("packing fraction of the slice")
+    ax.set_ylabel("height above the layer's base (µm)")
+    ax.set_ylim(z[0], z[-1])
+    ax.set_title("Packing in depth (top = roller gap)", fontsize=10)
+    ax.legend(loc="lower left", fontsize=8)
+    return str(save_png(fig, path, dpi=130))
+
+
 def plot_velocity_field(state: ParticleState, *, roller_x_m: float, path, roller_radius_m=None,
                         window_m=None, max_arrows: int = 20000) -> str:
     """Particle velocities around the roller in the x-z plane, arrows coloured by speed.

@@ -31,6 +31,10 @@ Definitions (reported with every result):
   the sub-regions.  The mean density over the packing fraction is the effective
   solid density of the layer's mix.
 * **Standard deviation** of the nine densities is the sample SD (ddof = 1).
+* **Packing in z.**  The slab over the analysed region cut into `z_slices` (default 10)
+  equal slices, each slice's packing fraction from the same exact partial volumes; their
+  mean is the layer's packing.  It shows where in the depth a layer is dense or loose
+  (e.g. a band compacted under the roller, a loose bottom on the base).
 * **Surface.**  Height map of the highest layer-sphere surface point above each
   cell centre of a fine grid over the central region (step default 1/4 of the
   median layer sphere radius); a cell no layer sphere covers has height z_lo.
@@ -71,6 +75,8 @@ DEFINITIONS = {
     "boundary_spheres": "mass split by the exact sphere-box intersection volume; y-periodic images counted",
     "density_sd": "sample standard deviation (ddof=1) of the sub-region densities",
     "packing_fraction": "mean over sub-regions of sum(species mass inside / species solid density) / volume",
+    "packing_z": "packing fraction of each of z_slices equal slices of the slab over the analysed region "
+                 "(their mean is the packing fraction)",
     "surface": "height map of the highest layer-sphere point per grid cell (z_lo where none); "
                "least-squares plane removed; Sa = mean |dev|, Sq = RMS dev, peak_to_valley = max - min",
     "bare_fraction": "fraction of grid cells with height <= z_lo + bare_tolerance",
@@ -153,6 +159,8 @@ class LayerQuality:
     height_map_x_m: np.ndarray = field(default=None, repr=False)
     height_map_y_m: np.ndarray = field(default=None, repr=False)
     height_map_m: np.ndarray = field(default=None, repr=False)
+    packing_z_edges_m: np.ndarray = field(default=None, repr=False)
+    packing_z: np.ndarray = field(default=None, repr=False)
 
     @property
     def densities_kg_m3(self) -> np.ndarray:
@@ -183,6 +191,10 @@ class LayerQuality:
                 "grid_nx": self.grid[0], "grid_ny": self.grid[1],
             },
             "subregions": [s.to_dict() for s in self.subregions],
+            "packing_z": [] if self.packing_z is None else [
+                {"z_min_um": (float(a) - self.layer_z_m[0]) * 1e6, "z_max_um": (float(b) - self.layer_z_m[0]) * 1e6,
+                 "packing_fraction": float(f)}
+                for a, b, f in zip(self.packing_z_edges_m[:-1], self.packing_z_edges_m[1:], self.packing_z)],
             "particles_layer": self.n_layer_particles,
             "particles_base": self.n_base_particles,
             "warnings": list(self.warnings),
@@ -355,6 +367,25 @@ def packing_profile(state: ParticleState, material=None, bins: int = 10):
     return edges, frac[:, 0]
 
 
+def packing_profile_z(state: ParticleState, material=None, *, slices: int = 10,
+                      margin_fraction: float = 0.2, run_in_m: float = 0.0):
+    """(z slice edges (m), packing fraction per slice): the slab over the central region
+    (margin_fraction, run_in_m as in analyze_layer) in `slices` equal slices of depth."""
+    if isinstance(slices, bool) or not isinstance(slices, (int, np.integer)) or not 1 <= slices <= 1000:
+        raise InputError("slices", slices, "must be an integer in [1, 1000]")
+    mat, _ = _resolve_material(material, state)
+    z_lo, z_hi = layer_slab(state)
+    x, y, _, period = central_region(state, margin_fraction, run_in_m)
+    return _packing_in_depth(state, mat, _wrapped_positions(state, period), x, y, z_lo, z_hi, period, slices)
+
+
+def _packing_in_depth(state, mat, pos, x, y, z_lo, z_hi, period, slices):
+    edges = np.linspace(z_lo, z_hi, int(slices) + 1)
+    phi = np.array([_grid_fill(state, mat, pos, np.asarray(x, float), np.asarray(y, float), a, b, period)[2][0, 0]
+                    for a, b in zip(edges[:-1], edges[1:])])
+    return edges, phi
+
+
 def _wrapped_positions(state: ParticleState, period: float) -> np.ndarray:
     """Sphere positions with y wrapped into the periodic box (a copy)."""
     pos = state.position_m.copy()
@@ -378,12 +409,13 @@ def _grid_fill(state: ParticleState, mat, pos, xe, ye, z_lo: float, z_hi: float,
 
 def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 3),
                   height_map_step_m=None, margin_fraction: float = 0.2, run_in_m: float = 0.0,
-                  bare_tolerance_m=None, patch_diameter_m=None) -> LayerQuality:
+                  bare_tolerance_m=None, patch_diameter_m=None, z_slices: int = 10) -> LayerQuality:
     """Density, uniformity and surface profile of a spread layer (METHOD 2.3).
 
     material: a Material, a key/path, or None (then meta 'material' if present).
     region: (x_min_m, x_max_m, y_min_m, y_max_m) of the analysed region; default the
-    central stable region (module doc).  grid: (nx, ny) sub-regions.
+    central stable region (module doc).  grid: (nx, ny) sub-regions.  z_slices: the
+    slices of the packing profile in depth (heights above z_lo in layer.json).
     """
     if not isinstance(state, ParticleState):
         raise InputError("state", type(state).__name__, "must be a pbfwindow.particles.ParticleState")
@@ -393,6 +425,8 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
         raise InputError("grid", grid, "must be two integers (nx, ny) >= 1") from None
     if nx < 1 or ny < 1 or nx * ny > 10000:
         raise InputError("grid", grid, "must be two integers >= 1 (at most 10000 cells)")
+    if isinstance(z_slices, bool) or not isinstance(z_slices, (int, np.integer)) or not 1 <= z_slices <= 1000:
+        raise InputError("z_slices", z_slices, "must be an integer in [1, 1000]")
     if not state.layer_thickness_m > 0:
         raise InputError("state.layer_thickness_m", state.layer_thickness_m, "must be > 0")
     if state.n and (state.species.min() < 0 or not np.all(np.isfinite(state.density_kg_m3))
@@ -427,6 +461,7 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
     d_mean = float(d.mean())
     d_sd = float(d.std(ddof=1)) if len(d) > 1 else 0.0
     pf = float(np.mean([s.packing_fraction for s in subs]))
+    z_edges, phi_z = _packing_in_depth(state, mat, pos, (x0, x1), (y0, y1), z_lo, z_hi, period, z_slices)
     solid_eff = d_mean / pf if pf > 0 else float(np.nan)
 
     # surface profile over the analysed region
@@ -468,4 +503,5 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
         n_layer_particles=int(layer.sum()), n_base_particles=int((~layer).sum()),
         material=None if mat is None else mat.key, margin_fraction=margin_fraction, run_in_m=float(run_in_m),
         height_map_x_m=hx, height_map_y_m=hy, height_map_m=hm, warnings=warn,
+        packing_z_edges_m=z_edges, packing_z=phi_z,
     )

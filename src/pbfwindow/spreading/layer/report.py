@@ -22,6 +22,8 @@ def write_layer_report(state, quality, out_dir, *, roller_x_m=None, roller_radiu
     files["cross_section"] = plots.plot_cross_section(state, inside(root, "layer_cross_section.png"),
                                                       x_range_m=quality.region_x_m)
     files["region_densities"] = plots.plot_region_densities(quality, inside(root, "layer_densities.png"))
+    if quality.packing_z is not None:
+        files["packing_in_depth"] = plots.plot_packing_in_depth(quality, inside(root, "layer_packing_z.png"))
     if roller_x_m is None:
         try:
             roller_x_m = float(state.meta["roller_x_m"])
