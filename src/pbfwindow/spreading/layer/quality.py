@@ -279,6 +279,12 @@ def surface_roughness(x_m, y_m, heights_m):
             float(res.max() - res.min()), (float(coef[1]), float(coef[2])))
 
 
+def _check_count(name: str, value, most: int) -> None:
+    """A count of bins or slices: an integer (not a bool) in [1, most]."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= most:
+        raise InputError(name, value, f"must be an integer in [1, {most}]")
+
+
 def _check_region(region):
     try:
         r = tuple(float(v) for v in region)
@@ -356,8 +362,7 @@ def packing_profile(state: ParticleState, material=None, bins: int = 10):
     """(x bin edges (m), packing fraction per bin): the layer slab's packing along the spread
     direction over the whole spread extent and the full width, no margins.  Where it levels
     off is where the layer is stable: the run-in of the central region."""
-    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or not 1 <= bins <= 10000:
-        raise InputError("bins", bins, "must be an integer in [1, 10000]")
+    _check_count("bins", bins, 10000)
     mat, _ = _resolve_material(material, state)
     z_lo, z_hi = layer_slab(state)
     _, (y0, y1), (xs, xe), period = central_region(state, 0.0)
@@ -371,8 +376,7 @@ def packing_profile_z(state: ParticleState, material=None, *, slices: int = 10,
                       margin_fraction: float = 0.2, run_in_m: float = 0.0):
     """(z slice edges (m), packing fraction per slice): the slab over the central region
     (margin_fraction, run_in_m as in analyze_layer) in `slices` equal slices of depth."""
-    if isinstance(slices, bool) or not isinstance(slices, (int, np.integer)) or not 1 <= slices <= 1000:
-        raise InputError("slices", slices, "must be an integer in [1, 1000]")
+    _check_count("slices", slices, 1000)
     mat, _ = _resolve_material(material, state)
     z_lo, z_hi = layer_slab(state)
     x, y, _, period = central_region(state, margin_fraction, run_in_m)
@@ -381,8 +385,8 @@ def packing_profile_z(state: ParticleState, material=None, *, slices: int = 10,
 
 def _packing_in_depth(state, mat, pos, x, y, z_lo, z_hi, period, slices):
     edges = np.linspace(z_lo, z_hi, int(slices) + 1)
-    phi = np.array([_grid_fill(state, mat, pos, np.asarray(x, float), np.asarray(y, float), a, b, period)[2][0, 0]
-                    for a, b in zip(edges[:-1], edges[1:])])
+    xe, ye = np.asarray(x, float), np.asarray(y, float)
+    phi = np.array([_grid_fill(state, mat, pos, xe, ye, a, b, period)[2][0, 0] for a, b in zip(edges[:-1], edges[1:])])
     return edges, phi
 
 
@@ -425,8 +429,7 @@ def analyze_layer(state: ParticleState, material=None, *, region=None, grid=(3, 
         raise InputError("grid", grid, "must be two integers (nx, ny) >= 1") from None
     if nx < 1 or ny < 1 or nx * ny > 10000:
         raise InputError("grid", grid, "must be two integers >= 1 (at most 10000 cells)")
-    if isinstance(z_slices, bool) or not isinstance(z_slices, (int, np.integer)) or not 1 <= z_slices <= 1000:
-        raise InputError("z_slices", z_slices, "must be an integer in [1, 1000]")
+    _check_count("z_slices", z_slices, 1000)
     if not state.layer_thickness_m > 0:
         raise InputError("state.layer_thickness_m", state.layer_thickness_m, "must be > 0")
     if state.n and (state.species.min() < 0 or not np.all(np.isfinite(state.density_kg_m3))
