@@ -42,5 +42,9 @@ def test_bulk_density_is_simulated_once_per_material_and_cached(tmp_path, monkey
     # blends get the study's fibre coarse-graining
     study.study_bulk_density("peek-cf30", tmp_path, "simulate", {}, None, False)
     assert calls[-1].fibre_coarse_grain == study.STUDY_FIBRE_COARSE_GRAIN
+    # and, without a modulus in the case, the cup's particles are as soft as the runs' (PEEK's
+    # [dem] 1e8 Pa is above the study's ceiling)
+    runs_g = study.study_cases("peek-cf30", [(0.2, 0.12)], 1, {})[0]["shear_modulus_Pa"]
+    assert calls[-1].shear_modulus_Pa == runs_g == study.STUDY_SHEAR_MODULUS_PA
     assert study.study_bulk_density("peek", tmp_path, 700.0, case, None, False) is None
     assert study.with_relative_density([{"density_mean_g_cm3": 0.35}], 700.0)[0]["relative_density"] == 0.5

@@ -58,6 +58,13 @@ def test_known_slopes_are_covered_and_resolved_with_the_right_verdict():
     assert sens.fit.ci95_low <= 0.04 <= sens.fit.ci95_high and sens.fit.resolved and sens.agrees
     off = tr[("peek-cf30", "density_offset_vs_reference")]
     assert off.fit.ci95_low <= 0.05 <= off.fit.ci95_high and off.agrees is None
+    # the rows' packing is density / 1.3 for both, so the packing offset is the density gap
+    # 0.05 + 0.04 (u - 0.2) averaged over the speeds, / 1.3, exactly (the seeds scatter
+    # symmetrically), and resolved
+    pk = tr[("peek-cf30", "packing_offset_vs_reference")]
+    gap = 0.05 + 0.04 * (np.mean(SPEEDS) - 0.2)
+    assert pk.y == "packing_fraction" and pk.fit.slope == pytest.approx(gap / 1.3, rel=1e-9)
+    assert pk.fit.resolved and pk.agrees is None
     assert "resolved" in describe_trend(dt)
 
 

@@ -57,13 +57,31 @@ def test_reference_density_of_the_hand_off(fake_bulk_density):
     from pbfwindow.study.study import reference_density
     bulk = fake_bulk_density("peek", 0)
     simulated = StudyCase.build({})
-    assert reference_density(simulated, bulk)[0] == pytest.approx(bulk.density_kg_m3)
-    assert reference_density(simulated, None) == (None, None)          # no cup: the tap density
+    assert reference_density(simulated, bulk, 1300.0)[0] == pytest.approx(bulk.density_kg_m3)
+    assert reference_density(simulated, None, 1300.0) == (None, None)          # no cup: the tap density
     given = StudyCase.build({"spreading": {"bulk_density_kg_m3": 701.0}})
-    assert reference_density(given, None)[0] == pytest.approx(701.0)
+    assert reference_density(given, None, 1300.0)[0] == pytest.approx(701.0)
     own = StudyCase.build({"spreading": {"bulk_density_kg_m3": 701.0},
                            "sintering": {"reference_density_kg_m3": 500.0, "reference_density_source": "mine"}})
-    assert reference_density(own, bulk) == (500.0, "mine")
+    assert reference_density(own, bulk, 1300.0) == (500.0, "mine")
+
+
+def test_a_blend_layer_as_packed_as_its_cup_is_handed_over_at_phi_ref(fake_bulk_density):
+    """A blend's cup weighs its fibres at 1780 kg/m3, its layer goes to stage 2 as packing x
+    PEEK's 1300: the two meet on the packing, so a layer at the cup's packing gets phi_ref."""
+    from pbfwindow.coupling.handoff import hand_off
+    from pbfwindow.materials import load_material
+    from pbfwindow.study.study import reference_density
+    mat = load_material("peek-cf30")
+    packing = 0.54
+    cup = fake_bulk_density("peek-cf30", 0).model_copy(update={"packing_fraction": packing,
+                                                               "density_kg_m3": packing * 1420.0})
+    rho_ref, source = reference_density(StudyCase.build({}), cup, mat.solid.density_kg_m3)
+    assert rho_ref == pytest.approx(packing * 1300.0) and "packing" in source
+    ho = hand_off(mat, packing * mat.solid.density_kg_m3, rho_ref, source)
+    assert ho.effective_porosity == pytest.approx(ho.reference_porosity, abs=1e-12)
+    # against the cup's own mass density that layer would have gone over looser (porosity +0.027)
+    assert hand_off(mat, packing * 1300.0, cup.density_kg_m3).effective_porosity > ho.effective_porosity + 0.02
 
 
 def test_study_cli_bad_case(tmp_path, capsys):

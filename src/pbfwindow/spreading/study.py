@@ -247,6 +247,16 @@ def study_tasks(material: str, points, seeds: int, case: dict | None, root, *, e
     return tasks
 
 
+def study_shear_modulus(material: str, case: dict | None) -> float | None:
+    """The shear modulus of the study's particles, in its runs and in its cup alike: the
+    case's, else STUDY_SHEAR_MODULUS_PA where the material's own is stiffer (None: the
+    material's own)."""
+    g = (case or {}).get("shear_modulus_Pa")
+    if g is None and dem.params.load_dem(material).shear_modulus_Pa > STUDY_SHEAR_MODULUS_PA:
+        g = STUDY_SHEAR_MODULUS_PA
+    return g
+
+
 def study_cases(material: str, points, seeds: int, case: dict | None, *, engine: str = "builtin") -> list[dict]:
     """The SpreadCase (plain dict) of every point and seed, each validated and its cost (time
     steps) bounded before any run starts.  The user's case fields win; the study fills in its bed
@@ -263,9 +273,8 @@ def study_cases(material: str, points, seeds: int, case: dict | None, *, engine:
         base.setdefault("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN)
     if not {"particles", "powder_mass_kg", "dose_factor"} & set(base):
         base["dose_factor"] = DEFAULT_DOSE_FACTOR
-    if base.get("shear_modulus_Pa") is None and \
-            dem.params.load_dem(material).shear_modulus_Pa > STUDY_SHEAR_MODULUS_PA:
-        base["shear_modulus_Pa"] = STUDY_SHEAR_MODULUS_PA
+    if (g := study_shear_modulus(material, base)) is not None:
+        base["shear_modulus_Pa"] = g
     material = str(material)
     cases = []
     for u, t in points:
@@ -515,9 +524,10 @@ def study_bulk_density(material: str, root, bulk_density_kg_m3, case: dict | Non
     mat = load_material(material)
     c = dict(case or {})
     st = dict(settings or {})
-    for k in ("psd_truncation", "shear_modulus_Pa", "time_step_safety", "rolling_model"):
+    for k in ("psd_truncation", "time_step_safety", "rolling_model"):
         if k in c:
             st.setdefault(k, c[k])
+    st.setdefault("shear_modulus_Pa", study_shear_modulus(material, c))
     if any(sp.get("shape") == "fibre" for sp in (mat.dem or {}).get("species", [])):
         st.setdefault("fibre_coarse_grain", c.get("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN))
     st = BulkDensitySettings.build(st)

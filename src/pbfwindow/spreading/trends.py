@@ -9,8 +9,10 @@ the seed scatter sets the interval; Student t with n - 2 dof):
 * SD vs u        (speed sweep; the Omega1-9 SD rises, +),
 * blends vs PEEK: the blend's slope of density vs u minus PEEK's (interaction term of one
   fit over both materials, n - 4 dof; METHOD: CF makes the layer less sensitive to speed,
-  i.e. a less negative slope, +), and the blend's mean density minus PEEK's over the
-  speed sweep (pooled-variance offset; no expected sign).
+  i.e. a less negative slope, +), and the blend's mean density and mean packing minus
+  PEEK's over the speed sweep (pooled-variance offsets; no expected sign).  The density
+  offset holds the fibres' own mass (1780 against 1300 kg/m3); the packing offset is what
+  METHOD's "fibres drift downward and fill gaps" would change.
 
 A sweep is the rows at the value of the other variable with the most distinct values of
 x (the thickness study at its speed, the speed study at its thickness).  `resolved`: the
@@ -115,12 +117,14 @@ def material_trends(rows: list[dict], material: str) -> list[Trend]:
 
 
 def blend_trends(rows: list[dict], material: str, reference: str = REFERENCE_MATERIAL) -> list[Trend]:
-    """The blend against the reference on the speed sweep: slope difference and mean offset."""
-    x, y = "speed_m_s", "density_mean_g_cm3"
+    """The blend against the reference on the speed sweep: slope difference and mean offsets."""
+    x = "speed_m_s"
     a, va = sweep_rows(rows, reference, x)
     b, vb = sweep_rows(rows, material, x)
     out = []
-    for name, sign in (("speed_sensitivity_vs_reference", +1), ("density_offset_vs_reference", None)):
+    for name, y, sign in (("speed_sensitivity_vs_reference", "density_mean_g_cm3", +1),
+                          ("density_offset_vs_reference", "density_mean_g_cm3", None),
+                          ("packing_offset_vs_reference", "packing_fraction", None)):
         t = Trend(name=name, material=material, x=x, y=y, fixed={"layer_thickness_mm": vb} if vb else {},
                   expected_sign=sign, reference=reference)
         if va is None or vb is None or abs(va - vb) > _TOL:

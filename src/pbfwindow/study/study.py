@@ -215,7 +215,7 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
     win1 = stage1.window
     notes = []
     stage2 = sintering_stage(case, mat, win1, stage1.rows, root, progress, notes,
-                             reference=reference_density(case, stage1.bulk_density))
+                             reference=reference_density(case, stage1.bulk_density, mat.solid.density_kg_m3))
     study = {
         "software": f"pbfwindow {__version__}",
         "case": case.model_dump(),
@@ -244,14 +244,22 @@ BULK_DEM_SOURCE = ("rho_bulk,DEM, the poured-cup bulk density of the study's own
                    "(spreading.bulk_density), standing for the powder the optics were calibrated on")
 
 
-def reference_density(case: StudyCase, bulk: BulkDensityResult | None) -> tuple[float | None, str | None]:
+def reference_density(case: StudyCase, bulk: BulkDensityResult | None,
+                      solid_density_kg_m3: float) -> tuple[float | None, str | None]:
     """rho_ref of the hand-off and where it comes from: the case's value, else stage 1's
-    rho_bulk,DEM (simulated or given), else (None, None): the tap density (coupling.handoff)."""
+    rho_bulk,DEM (simulated or given), else (None, None): the tap density (coupling.handoff).
+
+    The layer is handed over as packing x stage 2's solid density, so a simulated cup is taken
+    on the same basis, its packing x that density: a blend's cup weighs its fibres at their
+    own density (PEEK/CF_30wt%: 0.735 g/cm3 against 0.676 for PEEK spheres at its packing),
+    and a layer exactly as packed as the cup must get phi_ref whatever its species weigh."""
     sec, sp = case.sintering, case.spreading
     if sec.reference_density_kg_m3 is not None:
         return sec.reference_density_kg_m3, sec.reference_density_source
     if bulk is not None:
-        return bulk.density_kg_m3, BULK_DEM_SOURCE
+        return bulk.packing_fraction * solid_density_kg_m3, (
+            f"{BULK_DEM_SOURCE}: its packing {bulk.packing_fraction:.4f} x the solid density "
+            f"{solid_density_kg_m3:.0f} kg/m3, the basis the layer is handed over on")
     if sp.bulk_density_kg_m3 not in (None, "simulate"):
         return float(sp.bulk_density_kg_m3), BULK_DEM_SOURCE + ", as given in the case"
     return None, None
