@@ -46,5 +46,10 @@ def test_bulk_density_is_simulated_once_per_material_and_cached(tmp_path, monkey
     # [dem] 1e8 Pa is above the study's ceiling)
     runs_g = study.study_cases("peek-cf30", [(0.2, 0.12)], 1, {})[0]["shear_modulus_Pa"]
     assert calls[-1].shear_modulus_Pa == runs_g == study.STUDY_SHEAR_MODULUS_PA
+    # a user's coarse-graining reaches the runs and the cup alike; spheres get none
+    study.study_bulk_density("peek-cf30", tmp_path, "simulate", {"fibre_coarse_grain": 2.0}, None, False)
+    runs_cg = study.study_cases("peek-cf30", [(0.2, 0.12)], 1, {"fibre_coarse_grain": 2.0})[0]["fibre_coarse_grain"]
+    assert calls[-1].fibre_coarse_grain == runs_cg == 2.0
+    assert "fibre_coarse_grain" not in study.study_cases("peek", [(0.2, 0.12)], 1, {})[0]
     assert study.study_bulk_density("peek", tmp_path, 700.0, case, None, False) is None
     assert study.with_relative_density([{"density_mean_g_cm3": 0.35}], 700.0)[0]["relative_density"] == 0.5

@@ -257,20 +257,27 @@ def study_shear_modulus(material: str, case: dict | None) -> float | None:
     return g
 
 
+def study_fibre_coarse_grain(material: str, case: dict | None) -> float | None:
+    """The coarse-graining of the study's fibres, in its runs and in its cup alike: the case's,
+    else STUDY_FIBRE_COARSE_GRAIN (None: the material has no fibres)."""
+    if not any(sp.get("shape") == "fibre" for sp in (load_material(material).dem or {}).get("species", [])):
+        return None
+    return (case or {}).get("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN)
+
+
 def study_cases(material: str, points, seeds: int, case: dict | None, *, engine: str = "builtin") -> list[dict]:
     """The SpreadCase (plain dict) of every point and seed, each validated and its cost (time
     steps) bounded before any run starts.  The user's case fields win; the study fills in its bed
     (STUDY_BED), a dosed pile and, for blends, the fibre coarse-graining.  On LAMMPS (`engine`)
     the steady pile is not filled in: it is built-in only, so LAMMPS spreads one heap."""
-    mat = load_material(material)
     base = dict(case or {})
     base.pop("seed", None)
     for k, v in STUDY_BED.items():
         if k == "steady_pile_m" and engine == "lammps":   # built-in only: LAMMPS spreads one heap
             continue
         base.setdefault(k, v)
-    if any(sp.get("shape") == "fibre" for sp in (mat.dem or {}).get("species", [])):
-        base.setdefault("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN)
+    if (cg := study_fibre_coarse_grain(material, base)) is not None:
+        base["fibre_coarse_grain"] = cg
     if not {"particles", "powder_mass_kg", "dose_factor"} & set(base):
         base["dose_factor"] = DEFAULT_DOSE_FACTOR
     if (g := study_shear_modulus(material, base)) is not None:
@@ -528,8 +535,8 @@ def study_bulk_density(material: str, root, bulk_density_kg_m3, case: dict | Non
         if k in c:
             st.setdefault(k, c[k])
     st.setdefault("shear_modulus_Pa", study_shear_modulus(material, c))
-    if any(sp.get("shape") == "fibre" for sp in (mat.dem or {}).get("species", [])):
-        st.setdefault("fibre_coarse_grain", c.get("fibre_coarse_grain", STUDY_FIBRE_COARSE_GRAIN))
+    if (cg := study_fibre_coarse_grain(material, c)) is not None:
+        st.setdefault("fibre_coarse_grain", cg)
     st = BulkDensitySettings.build(st)
     path = bulk_density_path(root, mat.key)
     if path.is_file():
