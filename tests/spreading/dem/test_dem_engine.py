@@ -169,3 +169,43 @@ def test_frozen_body_is_held_until_a_fast_neighbour_can_reach_it(peek_table):
     assert d.wake(1e-2) == 1 and d.bfixed[0] == 0
     d.run(2000)
     assert d.bx[0, 2] < pos[0][2] and d.bv[0, 0] < 0            # released: falls and is pushed
+
+
+@pytest.mark.parametrize("width", [0.12e-3, 0.6e-3])       # a reach that wraps the width, and one that does not
+def test_neighbour_list_is_every_pair_in_reach_once(width):
+    """The cell search (each pair found by its larger sphere, cells sized by cost) gives exactly
+    the brute-force list: every pair within r_i + r_j + extra once, as (i, j > i) with sorted rows,
+    no pair of two held spheres, none inside one body, none with an inactive sphere."""
+    from pbfwindow.periodic import minimum_image
+    from pbfwindow.spreading.dem.kernels import neighbour_list
+
+    rng = np.random.default_rng(11)
+    n = 1500
+    r = np.exp(rng.normal(np.log(12e-6), 0.6, n)).clip(4e-6, 70e-6)    # a broad PSD, as PEEK's
+    r[:5] = r[5]                                                          # equal radii tie
+    x = np.c_[rng.uniform(0, 1.5e-3, n), rng.uniform(0, width, n), rng.uniform(0, 0.3e-3, n)]
+    x[-1] = [40e-3, 0.0, 30e-3]                                           # a stray far out
+    body = np.arange(n)
+    body[10:13] = 10                                                      # a clump
+    nb = n
+    fixed = (rng.random(nb) < 0.3).astype(np.int8)
+    active = (rng.random(nb) > 0.05).astype(np.int8)
+    x[1] = x[0] + [2 * r[0] + 1e-6, 0.0, 0.0]                            # a tie in reach
+    fixed[:2], active[:2] = 0, 1
+    extra = 3e-6
+    e = np.zeros(0, np.int64)
+    start, nj, hist, tstart, tslot = neighbour_list(x, r, body, fixed, active, width, extra,
+                                                    np.zeros(n + 1, np.int64), e, np.zeros((0, 7)))
+    got = {(i, int(j)) for i in range(n) for j in nj[start[i]:start[i + 1]]}
+    assert len(got) == len(nj) and all(np.all(np.diff(nj[start[i]:start[i + 1]]) > 0) for i in range(n))
+    d = x[:, None, :] - x[None, :, :]
+    d[..., 1] = minimum_image(d[..., 1], width)
+    near = np.sqrt((d**2).sum(-1)) < r[:, None] + r[None, :] + extra
+    ok = (active[body][:, None] != 0) & (active[body][None, :] != 0) & (body[:, None] != body[None, :]) \
+        & ~((fixed[body][:, None] != 0) & (fixed[body][None, :] != 0))
+    i, j = np.nonzero(np.triu(near & ok, 1))
+    want = set(zip(i.tolist(), j.tolist()))
+    assert got == want and len(want) > 500
+    # the transposed index lists every slot of j once
+    assert sorted(tslot.tolist()) == list(range(len(nj)))
+    assert all(np.all(nj[tslot[tstart[k]:tstart[k + 1]]] == k) for k in range(n))

@@ -47,7 +47,9 @@ class SpreadCase(BaseModel):
     spread_distance_m: Number(gt=0, le=0.2, optional=True) = None  # roller axis travel; None = bed length
     snapshots: int = Field(10, ge=0, le=10000)             # VTU snapshots during spreading
     checkpoint_interval_steps: int = Field(50_000, ge=100)
-    skin_fraction: Number(gt=0, le=2.0) = 0.2              # Verlet skin / smallest radius
+    # Verlet skin / smallest radius: 0.5 by measurement (docs/dem.md: fewer rebuilds for a few
+    # more pairs; the layer is the same as at 0.2 within its seed intervals)
+    skin_fraction: Number(gt=0, le=2.0) = 0.5
     # work proportional to what moves: bodies this far behind the roller axis whose
     # sphere centres move slower than freeze_speed_m_s are held like the base; a free body
     # faster than wake_speed_m_s within contact range releases them (None: never freeze)

@@ -91,9 +91,13 @@ def _rotate_quat(q, Ip, L, dt, out):
 
 
 @njit(cache=True, fastmath=FM)
-def _scan_cells(i, fill, nj, k0, cid, nx, ny, nz, dyr, ccount, cpart, sx, srad, sbody, bfixed,
-                width, extra):
-    """Count (fill=0) or write (fill=1, from slot k0) the list partners j > i of sphere i."""
+def _scan_cells(i, fill, found, k0, cid, nx, ny, nz, cell, ccount, cpart, sx, srad, sbody, bfixed,
+                width, extra, cap):
+    """Count the partners sphere i finds, writing them from slot k0 (fill=1; fill=2: the first
+    `cap` only).  i looks for the spheres j within r_i + r_j + extra that are no larger than it
+    (equal radii: j > i), so every pair is found once, by its larger sphere, whose reach
+    2 r_i + extra covers it: a small sphere scans a few small cells, not the ring of cells the
+    largest sphere of a broad size distribution needs."""
     c = cid[i]
     if c < 0:
         return 0
@@ -102,21 +106,23 @@ def _scan_cells(i, fill, nj, k0, cid, nx, ny, nz, dyr, ccount, cpart, sx, srad, 
     ix = c // (nz * ny)
     bi = sbody[i]
     fi = bfixed[bi]
+    ri = srad[i]
+    # a sphere m cells away along an axis is at least (m - 1) cells away
+    rings = max(1, int(math.ceil((2.0 * ri + extra) / cell)))
+    if 2 * rings + 1 >= ny:         # the reach wraps the periodic width: every y cell, once
+        y0, y1 = 0, ny - 1
+    else:
+        y0, y1 = iy - rings, iy + rings
     k = k0
-    for ddx in range(-1, 2):
-        jx = ix + ddx
-        if jx < 0 or jx >= nx:
-            continue
-        for ddy in range(-dyr, dyr + 1):
-            jy = (iy + ddy) % ny
-            for ddz in range(-1, 2):
-                jz = iz + ddz
-                if jz < 0 or jz >= nz:
-                    continue
+    for jx in range(max(0, ix - rings), min(nx - 1, ix + rings) + 1):
+        for yy in range(y0, y1 + 1):
+            jy = yy % ny
+            for jz in range(max(0, iz - rings), min(nz - 1, iz + rings) + 1):
                 cc = (jx * ny + jy) * nz + jz
                 for q in range(ccount[cc], ccount[cc + 1]):
                     j = cpart[q]
-                    if j <= i:
+                    rj = srad[j]
+                    if rj > ri or (rj == ri and j <= i):
                         continue
                     bj = sbody[j]
                     if bj == bi or (fi != 0 and bfixed[bj] != 0):
@@ -125,10 +131,10 @@ def _scan_cells(i, fill, nj, k0, cid, nx, ny, nz, dyr, ccount, cpart, sx, srad, 
                     dy = sx[i, 1] - sx[j, 1]
                     dy = minimum_image(dy, width)
                     dz = sx[i, 2] - sx[j, 2]
-                    rc = srad[i] + srad[j] + extra
+                    rc = ri + rj + extra
                     if dx * dx + dy * dy + dz * dz < rc * rc:
-                        if fill == 1:
-                            nj[k] = j
+                        if fill == 1 or (fill == 2 and k - k0 < cap):
+                            found[k] = j
                         k += 1
     return k - k0
 
@@ -137,28 +143,56 @@ def _scan_cells(i, fill, nj, k0, cid, nx, ny, nz, dyr, ccount, cpart, sx, srad, 
 def neighbour_list(sx, srad, sbody, bfixed, bactive, width, extra, old_start, old_j, old_hist):
     """Half Verlet list (j > i) from a cell list; copies contact history of kept pairs.
 
-    Cut-off r_i + r_j + extra (extra = skin + largest JKR pull-off distance).
+    Cut-off r_i + r_j + extra (extra = skin + largest JKR pull-off distance).  Each pair is
+    found by its larger sphere (`_scan_cells`) in cells sized by the scan's estimated work,
+    then filed under its lower index, rows sorted: the list does not depend on how it was found
+    (the same list, and so the same trajectory, as a search from every sphere).
     Returns start (N+1), j (M), hist (M, HIST), tstart (N+1), tslot (M).
     """
     n = sx.shape[0]
-    rmax = 0.0
     xlo, xhi, zlo, zhi = 1e300, -1e300, 1e300, -1e300
+    nact = 0
     for i in range(n):
         if bactive[sbody[i]] == 0:
             continue
-        rmax = max(rmax, srad[i])
+        nact += 1
         xlo = min(xlo, sx[i, 0])
         xhi = max(xhi, sx[i, 0])
         zlo = min(zlo, sx[i, 2])
         zhi = max(zhi, sx[i, 2])
     if xhi < xlo:
         xlo = xhi = zlo = zhi = 0.0
-    cell = 2.0 * rmax + extra
+    # the cell size: the cheapest of a few, by the work the scan will do (cells visited, each
+    # with the spheres in it), from the median pair's reach up to the largest sphere's
+    act_r = np.empty(nact)
+    q = 0
+    for i in range(n):
+        if bactive[sbody[i]] != 0:
+            act_r[q] = srad[i]
+            q += 1
+    if nact == 0:
+        act_r = np.ones(1)
+    c0 = 2.0 * np.median(act_r) + extra
+    cmax = 2.0 * act_r.max() + extra
+    cell, best = cmax, np.inf
+    for k in range(8):
+        c = min(c0 * 1.5 ** k, cmax)
+        nx = max(1, int((xhi - xlo) / c) + 1)
+        nz = max(1, int((zhi - zlo) / c) + 1)
+        ny = max(1, int(width / c))
+        if nx * ny * nz <= 8 * nact + 64:        # not a grid far larger than the spheres
+            per = 1.0 + 2.0 * nact / (nx * ny * nz)
+            work = 0.0
+            for q in range(act_r.shape[0]):
+                w = 2 * max(1, int(math.ceil((2.0 * act_r[q] + extra) / c))) + 1
+                work += min(w, nx) * min(w, ny) * min(w, nz) * per
+            if work < best:
+                cell, best = c, work
+        if c >= cmax:
+            break
     nx = max(1, int((xhi - xlo) / cell) + 1)
     nz = max(1, int((zhi - zlo) / cell) + 1)
-    ny = int(width / cell)
-    if ny < 3:
-        ny = 1
+    ny = max(1, int(width / cell))
     cy = width / ny
     ncell = nx * ny * nz
     cid = np.empty(n, dtype=np.int64)
@@ -183,20 +217,50 @@ def neighbour_list(sx, srad, sbody, bfixed, bactive, width, extra, old_start, ol
         if cid[i] >= 0:
             cpart[cfill[cid[i]]] = i
             cfill[cid[i]] += 1
-    dyr = 1 if ny >= 3 else 0
-    count = np.zeros(n + 1, dtype=np.int64)
-    dummy = np.empty(0, dtype=np.int64)
+    # y cells are cy = width / ny >= cell wide: a reach of `rings` cells of `cell` is covered.
+    # One pass writes up to `cap` partners per sphere (and counts them all); a second pass, with
+    # exact offsets, only if some sphere found more
+    cap = 16
+    fcount = np.zeros(n + 1, dtype=np.int64)
+    buf = np.empty(n * cap, dtype=np.int64)
+    over = 0
     for i in prange(n):
-        count[i + 1] = _scan_cells(i, 0, dummy, 0, cid, nx, ny, nz, dyr, ccount, cpart, sx,
-                                   srad, sbody, bfixed, width, extra)
+        c = _scan_cells(i, 2, buf, i * cap, cid, nx, ny, nz, cell, ccount, cpart, sx, srad,
+                        sbody, bfixed, width, extra, cap)
+        fcount[i + 1] = c
+        if c > cap:
+            over += 1
+    if over > 0:
+        for i in range(n):
+            fcount[i + 1] += fcount[i]
+        found = np.empty(fcount[n], dtype=np.int64)
+        for i in prange(n):
+            _scan_cells(i, 1, found, fcount[i], cid, nx, ny, nz, cell, ccount, cpart, sx, srad,
+                        sbody, bfixed, width, extra, 0)
+    else:
+        for i in range(n):
+            fcount[i + 1] += fcount[i]
+        found = np.empty(fcount[n], dtype=np.int64)
+        for i in prange(n):
+            for q in range(fcount[i + 1] - fcount[i]):
+                found[fcount[i] + q] = buf[i * cap + q]
+    # file each pair under its lower index (the half list j > i)
+    m = fcount[n]
+    count = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        for k in range(fcount[i], fcount[i + 1]):
+            count[min(i, found[k]) + 1] += 1
     for i in range(n):
         count[i + 1] += count[i]
-    nj = np.empty(count[n], dtype=np.int64)
-    for i in prange(n):
-        _scan_cells(i, 1, nj, count[i], cid, nx, ny, nz, dyr, ccount, cpart, sx, srad, sbody,
-                    bfixed, width, extra)
+    nfill = count[:-1].copy()
+    nj = np.empty(m, dtype=np.int64)
+    for i in range(n):
+        for k in range(fcount[i], fcount[i + 1]):
+            j = found[k]
+            lo = min(i, j)
+            nj[nfill[lo]] = max(i, j)
+            nfill[lo] += 1
     # sort each row (deterministic order independent of cell layout) and copy history
-    m = count[n]
     hist = np.zeros((m, HIST))
     for i in prange(n):
         a, b = count[i], count[i + 1]
