@@ -151,10 +151,12 @@ def neighbour_list(sx, srad, sbody, bfixed, bactive, width, extra, old_start, ol
     """
     n = sx.shape[0]
     xlo, xhi, zlo, zhi = 1e300, -1e300, 1e300, -1e300
+    act_r = np.empty(max(1, n))         # the active spheres: their radii and their extent
     nact = 0
     for i in range(n):
         if bactive[sbody[i]] == 0:
             continue
+        act_r[nact] = srad[i]
         nact += 1
         xlo = min(xlo, sx[i, 0])
         xhi = max(xhi, sx[i, 0])
@@ -162,16 +164,9 @@ def neighbour_list(sx, srad, sbody, bfixed, bactive, width, extra, old_start, ol
         zhi = max(zhi, sx[i, 2])
     if xhi < xlo:
         xlo = xhi = zlo = zhi = 0.0
+    act_r = act_r[:nact] if nact > 0 else np.ones(1)
     # the cell size: the cheapest of a few, by the work the scan will do (cells visited, each
     # with the spheres in it), from the median pair's reach up to the largest sphere's
-    act_r = np.empty(nact)
-    q = 0
-    for i in range(n):
-        if bactive[sbody[i]] != 0:
-            act_r[q] = srad[i]
-            q += 1
-    if nact == 0:
-        act_r = np.ones(1)
     c0 = 2.0 * np.median(act_r) + extra
     cmax = 2.0 * act_r.max() + extra
     cell, best = cmax, np.inf
@@ -230,17 +225,14 @@ def neighbour_list(sx, srad, sbody, bfixed, bactive, width, extra, old_start, ol
         fcount[i + 1] = c
         if c > cap:
             over += 1
+    for i in range(n):
+        fcount[i + 1] += fcount[i]
+    found = np.empty(fcount[n], dtype=np.int64)
     if over > 0:
-        for i in range(n):
-            fcount[i + 1] += fcount[i]
-        found = np.empty(fcount[n], dtype=np.int64)
         for i in prange(n):
             _scan_cells(i, 1, found, fcount[i], cid, nx, ny, nz, cell, ccount, cpart, sx, srad,
                         sbody, bfixed, width, extra, 0)
     else:
-        for i in range(n):
-            fcount[i + 1] += fcount[i]
-        found = np.empty(fcount[n], dtype=np.int64)
         for i in prange(n):
             for q in range(fcount[i + 1] - fcount[i]):
                 found[fcount[i] + q] = buf[i * cap + q]
