@@ -9,6 +9,7 @@ state.  Everything stays in numpy arrays; nothing loops per particle in Python.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numba
@@ -86,7 +87,8 @@ class Dem:
     def __init__(self, position_m, radius_m, density_kg_m3, species, par, *, width_m,
                  time_step_s, clump_id=None, fixed=None, velocity_m_s=None, walls=None,
                  skin_m=None, law: ContactLaw = DEFAULT_LAW, gravity=GRAVITY, domain=None,
-                 max_speed_m_s=20.0, max_overlap_ratio=0.5, time_s=0.0, stock_key=None):
+                 max_speed_m_s=20.0, max_overlap_ratio=0.5, time_s=0.0, stock_key=None,
+                 air_viscosity_Pa_s: float = 0.0):
         pos = np.asarray(position_m, float).reshape(-1, 3)
         n = len(pos)
         rad = np.asarray(radius_m, float)
@@ -144,6 +146,8 @@ class Dem:
         single = np.diff(bs) == 1
         ib = np.flatnonzero(single)
         s1 = bs[ib]
+        # body volumes (a clump's: the union of its spheres, below): the air drag's diameter
+        self.bvol = 4.0 / 3.0 * np.pi * self.srad[bs[:-1]] ** 3 if n else np.zeros(0)
         self.bx[ib] = self.sx[s1]
         self.bv[ib] = vs[s1]
         self.bIp[ib] = (0.4 * self.bm[ib] * self.srad[s1] ** 2)[:, None]
@@ -152,7 +156,7 @@ class Dem:
             sl = slice(bs[b], bs[b + 1])
             p = self.sx[sl].copy()
             p[:, 1] = p[0, 1] + minimum_image(p[:, 1] - p[0, 1], width_m)
-            com, Ip, axis, _ = _chain_properties(p, self.srad[sl], self.bm[b])
+            com, Ip, axis, self.bvol[b] = _chain_properties(p, self.srad[sl], self.bm[b])
             q = _quat_from_x_axis(axis)
             self.bx[b] = com
             self.bq[b] = q
@@ -191,6 +195,7 @@ class Dem:
         self.domain = np.array(domain if domain is not None else (-1e3, 1e3, -1e3, 1e3), float)
         self.max_speed = float(max_speed_m_s)
         self.max_overlap_ratio = float(max_overlap_ratio)
+        self.set_air_viscosity(air_viscosity_Pa_s)
         self.lost = 0
         self.rebuilds = 0
         self.sphere_steps = 0
@@ -356,6 +361,18 @@ class Dem:
         self.rebuild()
         return len(b)
 
+    def set_air_viscosity(self, viscosity_Pa_s: float) -> None:
+        """Stokes drag of still air on every free body from now on: F = -3 pi mu d v, d the body's
+        volume-equivalent diameter (0: no drag, the kernels' default path).  Stokes holds for
+        particle Reynolds numbers below ~1 (a 47 um PEEK sphere at its terminal 0.09 m/s in air:
+        0.27); no rotational drag."""
+        mu = float(viscosity_Pa_s)
+        if not (math.isfinite(mu) and mu >= 0.0):
+            raise InputError("air_viscosity_Pa_s", viscosity_Pa_s, "must be a finite number >= 0")
+        self.air_viscosity = mu
+        d = np.cbrt(6.0 / np.pi * self.bvol)
+        self.drag = 3.0 * np.pi * mu * d if mu > 0.0 else np.zeros(0)
+
     def _set_inverse_mass(self):
         held = self.bfixed[self.sbody] != 0
         smass = 4.0 / 3.0 * np.pi * self.srad**3 * self.srho
@@ -381,7 +398,8 @@ class Dem:
         while left > 0:
             done, ov, lost, stale = K.advance(
                 left, self.law.token,
-                K.Setup(self.dt, self.time_s, self.gravity, self.width, self.skin, self.domain, self.par),
+                K.Setup(self.dt, self.time_s, self.gravity, self.width, self.skin, self.domain, self.par,
+                        self.drag),
                 K.Bodies(self.bx, self.bv, self.bL, self.bq, self.bm, self.bIp, self.bf, self.bt,
                          self.bfixed, self.bactive, self.bs, self.bisclump),
                 K.Spheres(self.sx, self.sv, self.sw, self.svh, self.swh, self.srad, self.sspec,
@@ -426,11 +444,11 @@ class Dem:
     _SAVE = ("order", "sx", "srad", "srho", "sspec", "scid", "sbody", "bs", "bm", "bx", "bv",
              "bL", "bq", "bIp", "bfixed", "bactive", "bstock", "bisclump", "soff", "bf", "bt", "sv", "sw", "svh", "swh",
              "sarm", "sinvm", "sinvI", "sf", "st", "whist", "par", "nstart", "nj", "hist",
-             "tstart", "tslot", "sx0", "domain", "gravity")
+             "tstart", "tslot", "sx0", "domain", "gravity", "bvol", "drag")
 
     #: the engine's scalars, stored as named 0-d arrays (name -> type)
     _SCALARS = {"width": float, "dt": float, "time_s": float, "steps": int, "skin": float,
-                "extra": float, "max_speed": float,
+                "extra": float, "max_speed": float, "air_viscosity": float,
                 "max_overlap_ratio": float, "lost": int, "sphere_steps": int, "rebuilds": int}
 
     def state_arrays(self) -> dict:
@@ -449,9 +467,14 @@ class Dem:
             if k == "bstock" and k not in d:          # a checkpoint from before the stock
                 self.bstock = np.full(len(d["bm"]), np.inf)
                 continue
+            if k in ("bvol", "drag") and k not in d:  # ... from before the air drag: none, and
+                # the volumes summed over each body's spheres (a clump's overlaps counted twice)
+                self.drag = np.zeros(0)
+                self.bvol = np.add.reduceat(4.0 / 3.0 * np.pi * np.asarray(d["srad"]) ** 3, np.asarray(d["bs"])[:-1])
+                continue
             setattr(self, k, np.array(d[k]))
         for k, typ in cls._SCALARS.items():
-            setattr(self, k, typ(d[k]))
+            setattr(self, k, typ(d[k]) if k in d or k != "air_viscosity" else 0.0)
         self.law = ContactLaw.model_validate_json(str(d["law"]))
         self.walls = Walls(**{f.name: type(f.default)(d[f"wall_{f.name}"])
                               for f in dataclasses.fields(Walls)})

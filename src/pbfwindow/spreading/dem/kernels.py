@@ -45,8 +45,9 @@ Pairs = namedtuple("Pairs", "start j hist tstart tslot f ti tj")
 WallState = namedtuple("WallState", "hist substrate roller roller_x0 roller_z roller_R roller_u "
                                     "roller_omega")
 #: the step's constants: time step, clock, gravity, periodic width, Verlet skin, the box a body
-#: may not leave (x0, x1, z0, z1) and the law's pair table
-Setup = namedtuple("Setup", "dt t0 gravity width skin domain par")
+#: may not leave (x0, x1, z0, z1), the law's pair table and each body's air-drag coefficient
+#: c_b (kg/s: Stokes drag F = -c_b v against still air; an empty array: no drag)
+Setup = namedtuple("Setup", "dt t0 gravity width skin domain par drag")
 
 
 @njit(cache=True, fastmath=FM)
@@ -325,7 +326,10 @@ def _contacts(law, t, setup, bodies, spheres, pairs, walls):
 
 @njit(cache=True, parallel=True, fastmath=FM)
 def _kick(setup, bodies, spheres, pairs):
-    """Gather every free body's forces and torques (slots, walls, gravity) and half-kick it."""
+    """Gather every free body's forces and torques (slots, walls, gravity, air drag) and half-kick it.
+
+    The drag -c_b v acts on the predicted full-step velocity v^(n+1/2) + dt a^n / 2 (the
+    velocity the contact damping sees), so a body at its terminal velocity stays there exactly."""
     bx = bodies.x
     bv = bodies.v
     bL = bodies.L
@@ -345,6 +349,8 @@ def _kick(setup, bodies, spheres, pairs):
     pti = pairs.ti
     ptj = pairs.tj
     gravity = setup.gravity
+    drag = setup.drag
+    dragged = drag.shape[0] != 0
     half = 0.5 * setup.dt
     for b in prange(bx.shape[0]):
         if bactive[b] == 0 or bfixed[b] != 0:
@@ -352,6 +358,11 @@ def _kick(setup, bodies, spheres, pairs):
         fx = bm[b] * gravity[0]
         fy = bm[b] * gravity[1]
         fz = bm[b] * gravity[2]
+        if dragged:
+            c = drag[b]
+            fx -= c * (bv[b, 0] + half * bf[b, 0] / bm[b])
+            fy -= c * (bv[b, 1] + half * bf[b, 1] / bm[b])
+            fz -= c * (bv[b, 2] + half * bf[b, 2] / bm[b])
         tx = 0.0
         ty = 0.0
         tz = 0.0
