@@ -10,13 +10,14 @@ from __future__ import annotations
 
 from typing import Literal, Optional
 
-from pydantic import BaseModel, Field, ValidationError, model_validator
+from pydantic import BaseModel, Field, ValidationError, model_serializer, model_validator
 
 from ...errors import from_validation
 from ...io import read_toml
 from ...schema import FINITE_INPUT, LayerThickness, Number
 from .engine import SKIN_FRACTION
 from .law import ContactLaw
+from .params import PairScales
 
 
 #: the roller's bounds (a recoater spreads at cm/s to a few m/s)
@@ -50,6 +51,10 @@ class SpreadCase(BaseModel):
     fibre_coarse_grain: Number(ge=1.0, le=10.0) = 1.0
     # the contact law, a sub-model per slot by name (law.registry); a case's `[contact]` table
     contact: ContactLaw = ContactLaw()
+    # multipliers on the particle-particle pair coefficients (a powder calibration:
+    # spreading.powder_calibration.apply_powder_calibration); left out of the dump while all 1,
+    # so the cases (and their hashes) of the material's own powder are as before
+    pair_scales: PairScales = PairScales()
     settle_time_s: Number(ge=0, le=1.0) = 1.0e-3
     final_settle_time_s: Number(ge=0, le=1.0) = 0.3e-3
     spread_distance_m: Number(gt=0, le=0.2, optional=True) = None  # roller axis travel; None = bed length
@@ -72,6 +77,13 @@ class SpreadCase(BaseModel):
     # and the next pass spreads a fresh dose onto the previous layers (held, woken like
     # frozen bodies); the measured layer is the last one
     layers: int = Field(1, ge=1, le=50)
+
+    @model_serializer(mode="wrap")
+    def _drop_identity_scales(self, handler):
+        data = handler(self)
+        if isinstance(data, dict) and self.pair_scales.is_identity:
+            data.pop("pair_scales", None)
+        return data
 
     @model_validator(mode="before")
     @classmethod

@@ -91,6 +91,35 @@ class DemMaterial(BaseModel):
         raise InputError("dem pair", f"{a}-{b}", f"is missing from the material; has {sorted(self.pairs)}")
 
 
+class PairScales(BaseModel):
+    """Multipliers on the particle-particle pair coefficients: a powder calibration's fitted
+    parameter (pbfwindow.spreading.powder_calibration).  The wall pairs keep the material's."""
+
+    model_config = FINITE_INPUT
+    surface_energy: float = Field(1.0, gt=0, le=1e4)
+    rolling_friction: float = Field(1.0, ge=0, le=1e3)
+    friction: float = Field(1.0, ge=0, le=1e3)
+
+    @property
+    def is_identity(self) -> bool:
+        return self == PairScales()
+
+
+#: PairScales field -> the Pair coefficient it multiplies
+SCALED_COEFFICIENTS = {"surface_energy": "surface_energy_J_m2", "rolling_friction": "rolling_friction",
+                       "friction": "friction"}
+
+
+def scaled_dem(dem: DemMaterial, scales: PairScales | None) -> DemMaterial:
+    """The DEM data with every particle-particle pair's coefficients multiplied by `scales`."""
+    if scales is None or scales.is_identity:
+        return dem
+    particle = {f"{a}-{b}" for a in dem.names for b in dem.names}
+    pairs = {k: p.model_copy(update={c: getattr(p, c) * getattr(scales, f) for f, c in SCALED_COEFFICIENTS.items()})
+             if k in particle else p for k, p in dem.pairs.items()}
+    return dem.model_copy(update={"pairs": pairs})
+
+
 def load_dem(material: str, shear_modulus_Pa: float | None = None) -> DemMaterial:
     """Parse a material's DEM data; optionally override the particle shear modulus."""
     mat = load_material(material)

@@ -24,7 +24,7 @@ from .case import SpreadCase, verlet_skin_m
 from .cost import SpreadCost, base_spheres, check_spread_cost, pile_spheres
 from .engine import FROZEN, Dem, Walls
 from .factory import deposit
-from .params import DemMaterial, load_dem, pair_table, rayleigh_time_step
+from .params import DemMaterial, load_dem, pair_table, rayleigh_time_step, scaled_dem
 from .pile import SOLID_FRACTION_GUESS, heap_box_length, feed_keys, heap_height
 from .powder import sphere_radii, coarse_grain_scale, make_powder, species_psds
 
@@ -112,7 +112,7 @@ def build_setup(case: SpreadCase, progress: bool = False, prior: ParticleState |
     """
     if prior is None:
         check_cost(case)        # the run as a whole, before anything is made
-    dem = load_dem(case.material, case.shear_modulus_Pa)
+    dem = scaled_dem(load_dem(case.material, case.shear_modulus_Pa), case.pair_scales)
     par = pair_table(dem, coarse_grain_scale(dem, case.fibre_coarse_grain), case.contact)
     # pass 1 draws from the case's seed (a one-layer run is the first pass); later passes
     # draw fresh powder from (seed, pass)

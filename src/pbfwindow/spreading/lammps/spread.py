@@ -36,6 +36,10 @@ def check_case(case) -> None:
     if case.contact != DEFAULT_LAW:
         raise InputError("contact", case.contact.model_dump(),
                          f"the LAMMPS deck maps the default law only ({DEFAULT_LAW.model_dump()})")
+    if not case.pair_scales.is_identity:
+        raise InputError("pair_scales", case.pair_scales.model_dump(),
+                         "must be all 1 for the LAMMPS engine: its deck maps the material's own pair coefficients "
+                         "(a powder calibration runs on the built-in engine)")
 
 
 @run_scope()   # the folders it claims stay locked while it runs
