@@ -1,4 +1,5 @@
-"""Poured bulk density of the simulated powder (in the manner of ISO 60 / ASTM D7481).
+"""Poured bulk density of the simulated powder (in the manner of ISO 60 / ASTM D7481); the
+cup that `tap_density` taps.
 
 The same particles as the spreading runs (same PSD and truncation, same DEM species,
 contact law, pair parameters, shear modulus, fibre coarse-graining and time-step rule,
@@ -12,11 +13,23 @@ and measured:
   powder through the METHOD's *wall* parameters (glass: no adhesion, mu = 0.1429), as
   the substrate does.  The engine has no plane side walls, hence the lattice.
 * **Pour.** The bodies are scattered overlap-free, in random order, over a column above
-  the cup bottom at solid fraction `rain_solid_fraction` (a sparse rain, each body
-  clear of the walls), and every body is given the downward speed sqrt(2 g h) of a
-  fall from the funnel outlet (ISO 60: 20-30 mm above the cup; `drop_height_m`).  All
-  fall together, so each reaches the growing bed at about that speed, one after the
-  other, as in a pour.
+  the cup bottom at solid fraction `rain_solid_fraction`, each body clear of the walls, and
+  each is given the downward speed of its fall from the funnel outlet through still air
+  (`drop_height_m`, ISO 60: 20-30 mm above the cup; `stokes_fall`): with Stokes drag
+  F = -3 pi mu d v (`air_viscosity_Pa_s`, room-temperature air 1.8e-5 Pa s; d the body's
+  volume-equivalent diameter) a body approaches its terminal velocity rho d^2 g / (18 mu)
+  within ~v_t^2 / g of fall: 0.087 m/s for a 47 um PEEK sphere, 0.28 m/s for an 85 um one,
+  a few mm/s for the fines, instead of the drag-free sqrt(2 g h) = 0.70 m/s of a 25 mm fall
+  (~65x the impact energy of the D50 sphere).  The drag acts in the cup too, so the rain
+  keeps those speeds as it falls onto the growing bed; the rain is dense (0.25) so that it
+  starts close above the bed and the slow fines land within milliseconds.  With
+  `air_viscosity_Pa_s = 0` every body falls drag-free and arrives at sqrt(2 g h): the pour
+  of issue 12, whose rain was sparse (`DRAG_FREE_POUR`: 0.12).  Stokes drag holds for
+  particle Reynolds numbers below ~1 (0.27 for the D50 sphere at its terminal velocity,
+  1.6 for the D90 one, where it underestimates the drag by ~20 %).  What it leaves out: a
+  real funnel's stream falls as a jet, in which the air moves with the powder; the rain
+  here is the limit of a powder that reaches the cup particle by particle (a sieve, a
+  Scott volumeter, or the gentle fill of ISO 3953).
 * **Settle.** Gravity and cohesion act, at least `min_settle_time_s` after the last body
   landed, until the packing in the measuring box changes by less than
   `packing_tolerance` between two checks `check_interval_s` apart and the median body
@@ -45,18 +58,21 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from scipy.optimize import brentq
 from scipy.spatial import cKDTree
 from tqdm import tqdm
 
 from ..errors import InputError, from_validation
 from ..limits import MAX_SEEDS
-from ..materials import load_material
+from ..materials import Material, load_material
 from ..stats import mean_halfwidth95
 from .dem import SpreadCase, load_dem, pair_table, rayleigh_time_step
+from .dem.params import PairScales, scaled_dem
 from .dem.law import ContactLaw
 from .dem.engine import GRAVITY, SKIN_FRACTION, Dem, Walls
 from .dem.powder import coarse_grain_scale, make_powder, species_psds
@@ -68,6 +84,14 @@ from .layer.geometry import height_map, region_masses
 PACKING_GUESS = 0.55
 #: mean overburden of a 100 mL ISO 60 cup (about 40 mm deep, filled at ~0.35 g/cm3): rho g H / 2
 ISO60_CUP_DEPTH_M = 0.040
+#: dynamic viscosity of air at room temperature (20-25 C), Pa s
+AIR_VISCOSITY_PA_S = 1.8e-5
+#: gravitational acceleration, m/s2
+G = -float(GRAVITY[2])
+#: the poured protocol before the air drag (issue 12): a drag-free fall from the ISO 60 funnel
+#: height onto a sparse rain; 0.70 m/s at impact, ~60x the impact energy of a D50 sphere
+#: arriving at its terminal velocity in air
+DRAG_FREE_POUR = {"air_viscosity_Pa_s": 0.0, "drop_height_m": 0.025, "rain_solid_fraction": 0.12}
 
 
 class BulkDensitySettings(BaseModel):
@@ -78,8 +102,12 @@ class BulkDensitySettings(BaseModel):
     cup_length_d50: float = Field(11.0, gt=0, description="x distance between the two cup walls, in D50")
     cup_width_d50: float = Field(6.5, gt=0, description="y period of the cup, in D50")
     fill_height_d50: float = Field(10.0, gt=0, description="poured height the powder mass is sized for, in D50")
-    drop_height_m: float = Field(0.025, ge=0, description="free fall from the funnel outlet (ISO 60: 20-30 mm)")
-    rain_solid_fraction: float = Field(0.12, gt=0.0, le=0.3, description="solid fraction of the rain column")
+    drop_height_m: float = Field(0.025, ge=0, le=1.0, description="fall from the funnel outlet through air "
+                                                                 "(ISO 60: 20-30 mm)")
+    air_viscosity_Pa_s: float = Field(AIR_VISCOSITY_PA_S, ge=0, le=1e-3,
+                                      description="Stokes drag of still air on every body, in the fall and in the "
+                                                  "cup (0: none, the drag-free pour of DRAG_FREE_POUR)")
+    rain_solid_fraction: float = Field(0.25, gt=0.0, le=0.3, description="solid fraction of the rain column")
     wall_sphere_radius_m: Optional[float] = Field(None, gt=0, description="cup wall lattice sphere radius "
                                                                           "(None: D50 / 2)")
     wall_margin_d90: float = Field(1.5, ge=0, description="measuring box distance from each wall, in D90")
@@ -99,6 +127,7 @@ class BulkDensitySettings(BaseModel):
     fibre_coarse_grain: float = Field(1.0, ge=1.0, le=10.0)
     time_step_safety: float = Field(0.2, gt=0, le=1.0)
     contact: ContactLaw = ContactLaw()
+    pair_scales: PairScales = PairScales()
 
     @classmethod
     def build(cls, settings=None) -> "BulkDensitySettings":
@@ -133,7 +162,7 @@ class BulkDensityResult(BaseModel):
     iso60_overburden_Pa: float = Field(description="the same at mid-depth of a 100 mL ISO 60 cup")
     profile_z_m: list[float]
     profile_packing: list[float]
-    impact_speed_m_s: float
+    impact_speed_m_s: float = Field(description="arrival speed of a D50 sphere from drop_height_m")
     time_step_s: float
     steps: int
     simulated_time_s: float
@@ -245,15 +274,160 @@ def _par_with_cup_wall(par: np.ndarray) -> tuple[np.ndarray, int]:
     return out, S
 
 
-def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: BulkDensitySettings | dict | None = None,
-                           progress: bool = False) -> BulkDensityResult:
-    """Pour the material's DEM powder into a cup, settle, strike off, measure (module doc)."""
-    t_wall = time.perf_counter()
-    st = BulkDensitySettings.build(settings)
-    mat = load_material(material)
-    dem = load_dem(material, st.shear_modulus_Pa)
-    par = pair_table(dem, coarse_grain_scale(dem, st.fibre_coarse_grain), st.contact)
-    par, wall_species = _par_with_cup_wall(par)
+def stokes_fall(distance_m, speed0_m_s, terminal_m_s):
+    """(time s, speed m/s) of a body that falls `distance_m` from downward speed speed0_m_s under
+    gravity and Stokes drag, terminal_m_s its terminal velocity (inf: no drag, ballistic).
+
+    With tau = v_t / g: v(t) = v_t + (v0 - v_t) e^(-t/tau), z(t) = v_t t + (v0 - v_t) tau (1 - e^(-t/tau))."""
+    h, v0, vt = float(distance_m), float(speed0_m_s), float(terminal_m_s)
+    if h <= 0.0:
+        return 0.0, v0
+    if not math.isfinite(vt):
+        v = math.sqrt(v0 * v0 + 2.0 * G * h)
+        return (v - v0) / G, v
+    tau = vt / G
+    z = lambda t: vt * t + (v0 - vt) * tau * -math.expm1(-t / tau) - h  # noqa: E731
+    t = brentq(z, 0.0, h / vt + tau + h / max(v0, 1e-300), xtol=1e-15, rtol=1e-12)
+    return t, vt + (v0 - vt) * math.exp(-t / tau)
+
+
+def terminal_velocity(mass_kg, volume_m3, viscosity_Pa_s):
+    """Stokes terminal velocity m g / (3 pi mu d) of bodies of volume-equivalent diameter d
+    (inf without air)."""
+    m, v = np.asarray(mass_kg, float), np.asarray(volume_m3, float)
+    if viscosity_Pa_s <= 0.0:
+        return np.full(m.shape, np.inf)
+    return m * G / (3.0 * math.pi * viscosity_Pa_s * np.cbrt(6.0 / math.pi * v))
+
+
+@dataclass
+class Cup:
+    """A filled cup: its engine, its powder and how it is measured (made by `fill_cup`).
+
+    The per-sphere arrays (radius, effective density, species, powder mask) are in the engine's
+    input order, the cup wall spheres last."""
+
+    material: Material
+    settings: BulkDensitySettings
+    seed: int
+    engine: Dem
+    bodies: int
+    spheres: int
+    wall_spheres: int
+    d50_m: float
+    d90_m: float
+    length_m: float
+    width_m: float
+    box_x_m: tuple[float, float]
+    box_z0_m: float
+    radius_m: np.ndarray
+    density_kg_m3: np.ndarray
+    species: np.ndarray
+    solid_density_kg_m3: np.ndarray
+    impact_speed_m_s: float          # arrival speed of a D50 sphere from the drop height
+    land_time_s: float               # when the top of the rain has reached the fill height
+    settled: bool = False
+    median_speed_m_s: float = math.inf
+
+    @property
+    def moving(self) -> np.ndarray:
+        """The free powder bodies still in the cup."""
+        return (self.engine.bfixed == 0) & (self.engine.bactive != 0)
+
+    def powder_now(self):
+        """(positions, radii, effective densities, species) of the powder spheres in the cup."""
+        eng = self.engine
+        active = np.empty(eng.n_spheres, bool)
+        active[eng.order] = eng.bactive[eng.sbody] != 0
+        keep = active.copy()
+        keep[self.spheres:] = False
+        return eng.sphere_positions()[keep], self.radius_m[keep], self.density_kg_m3[keep], self.species[keep]
+
+    def strike_off(self):
+        """(box, mass, packing, surface p5) of the powder as it lies now (box None: no room)."""
+        st, W = self.settings, self.width_m
+        (x0, x1), z0 = self.box_x_m, self.box_z0_m
+        P, Rr, RHO, SP = self.powder_now()
+        _, _, hm = height_map(P, Rr, (x0, x1), (0.0, W), 0.25 * self.d50_m, 0.0, W)
+        surf = float(np.percentile(hm, 5))
+        z1 = surf - st.top_margin_d90 * self.d90_m
+        if z1 - z0 < self.d90_m:
+            return None, 0.0, math.nan, surf
+        box = (x0, x1, 0.0, W, z0, z1)
+        m, phi = measure_box(P, Rr, RHO, SP, self.solid_density_kg_m3, box, W)
+        return box, m, phi, surf
+
+    def settle(self, min_time_s: float, max_time_s: float, desc: str = "", progress: bool = False) -> bool:
+        """Run until the box packing changes by less than packing_tolerance between two checks
+        check_interval_s apart and the median body speed is below settle_speed_m_s, after at least
+        min_time_s and at most max_time_s from now (simulated).  Returns whether it settled."""
+        st, eng = self.settings, self.engine
+        dt = eng.dt
+        chunk = max(1, int(round(st.check_interval_s / dt)))
+        start = eng.steps
+        n_min = start + int(round(min_time_s / dt))
+        n_max = start + max(1, int(round(max_time_s / dt)))
+        bar = tqdm(total=n_max - start, unit="step", desc=desc, mininterval=1.0) if progress else None
+        phi_prev, settled = math.nan, False
+        try:
+            while eng.steps < n_max:
+                eng.run(min(chunk, n_max - eng.steps))
+                eng.rebuild()     # a chunk that ends on a stale Verlet list must not start the next one
+                mov = self.moving
+                self.median_speed_m_s = float(np.median(np.linalg.norm(eng.bv[mov], axis=1))) if mov.any() else 0.0
+                if bar is not None:
+                    bar.n = eng.steps - start
+                    bar.set_postfix_str(f"median speed {self.median_speed_m_s:.2e} m/s, packing {phi_prev:.4f}",
+                                        refresh=False)
+                    bar.refresh()
+                if eng.steps >= n_min:
+                    box, _, phi, _ = self.strike_off()
+                    if box is None:       # the bed only compacts from here: no box will fit
+                        break
+                    settled = bool(abs(phi - phi_prev) < st.packing_tolerance
+                                   and self.median_speed_m_s < st.settle_speed_m_s)
+                    phi_prev = phi
+                    if settled:
+                        break
+        finally:
+            if bar is not None:
+                bar.close()
+        self.settled = settled
+        return settled
+
+    def result(self, wall_s: float) -> BulkDensityResult:
+        """The cup as it lies now, struck off and weighed."""
+        st, eng, mat, W = self.settings, self.engine, self.material, self.width_m
+        box, m_box, phi, surf = self.strike_off()
+        if box is None:
+            raise InputError("fill_height_d50", st.fill_height_d50, f"the settled powder (surface {surf:.3g} m) "
+                             "leaves less than one D90 between the bottom and top margins; pour more")
+        P, Rr, RHO, SP = self.powder_now()
+        x0, x1, _, _, z0, z1 = box
+        vol = (x1 - x0) * W * (z1 - z0)
+        edges = np.arange(0.0, surf + 1e-12, st.profile_bin_d50 * self.d50_m)
+        prof = packing_profile(P, Rr, RHO, SP, self.solid_density_kg_m3, (x0, x1), (0.0, W), edges, W)
+        rho_b = m_box / vol
+        tap = mat.powder.tap_density_kg_m3
+        mov = self.moving
+        ke = eng.kinetic_energy() / max(1, int(np.count_nonzero(mov)))
+        return BulkDensityResult(
+            material=mat.key, seed=self.seed, density_kg_m3=rho_b, density_g_cm3=rho_b / 1000.0,
+            packing_fraction=phi, tap_density_g_cm3=tap / 1000.0, ratio_to_tap=rho_b / tap, spheres=self.spheres,
+            bodies=self.bodies, wall_spheres=self.wall_spheres, mass_in_box_kg=m_box, box_m=box, surface_p5_m=surf,
+            overburden_Pa=rho_b * G * (surf - 0.5 * (z0 + z1)), iso60_overburden_Pa=rho_b * G * 0.5 * ISO60_CUP_DEPTH_M,
+            profile_z_m=list(0.5 * (edges[1:] + edges[:-1])), profile_packing=[float(v) for v in prof],
+            impact_speed_m_s=self.impact_speed_m_s, time_step_s=eng.dt, steps=int(eng.steps),
+            simulated_time_s=float(eng.time_s), kinetic_energy_per_body_J=float(ke),
+            median_speed_m_s=self.median_speed_m_s, settled=self.settled, particles_lost=int(eng.lost),
+            wall_s=wall_s, settings=st)
+
+
+def cup_geometry(material: str, settings: BulkDensitySettings, seed: int = 0):
+    """(DEM data, the powder's case, D50, D90, cup length, width, fill height) of a cup, checked: the
+    measuring box fits between the walls."""
+    st = settings
+    dem = scaled_dem(load_dem(material, st.shear_modulus_Pa), st.pair_scales)
     case = SpreadCase.build(material=str(material), powder_mass_kg=1e-9, seed=int(seed),
                             psd_truncation=tuple(st.psd_truncation), fibre_coarse_grain=st.fibre_coarse_grain,
                             shear_modulus_Pa=st.shear_modulus_Pa)
@@ -261,6 +435,19 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
     k0 = next((k for k, s in enumerate(dem.species) if s.shape == "sphere"), 0)
     d50, d90 = psds[k0].volume_quantile(0.5), psds[k0].volume_quantile(0.9)
     L, W, H = st.cup_length_d50 * d50, st.cup_width_d50 * d50, st.fill_height_d50 * d50
+    if L - 2 * st.wall_margin_d90 * d90 < d90:
+        raise InputError("wall_margin_d90", st.wall_margin_d90, f"leaves no measuring box in a cup of {L:g} m "
+                         f"(cup_length_d50 {st.cup_length_d50:g}): make the cup longer")
+    return dem, case, d50, d90, L, W, H
+
+
+def fill_cup(material: str, seed: int, settings: BulkDensitySettings) -> Cup:
+    """The cup with its walls and the powder's rain above its bottom, ready to fall (module doc)."""
+    st = settings
+    mat = load_material(material)
+    dem, case, d50, d90, L, W, H = cup_geometry(material, st, seed)
+    par = pair_table(dem, coarse_grain_scale(dem, st.fibre_coarse_grain), st.contact)
+    par, wall_species = _par_with_cup_wall(par)
     case = case.model_copy(update={"powder_mass_kg": PACKING_GUESS * mat.solid.density_kg_m3 * L * W * H})
     rng = np.random.default_rng(seed)
     bodies = make_powder(case, dem, rng)
@@ -283,105 +470,63 @@ def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: B
             cid.append(-np.ones(1, np.int64))
     cid = np.concatenate(cid)
     n_p = len(rad)
-    v0 = math.sqrt(2.0 * 9.81 * st.drop_height_m)
+    # each body arrives from the funnel at the speed of its fall through still air
+    mass = np.array([b[3] * np.sum(4 / 3 * math.pi * b[1] ** 3) for b in bodies])
+    vol = mass / np.array([dem.species[b[2]].density_kg_m3 for b in bodies])
+    vt = terminal_velocity(mass, vol, st.air_viscosity_Pa_s)
+    v_in = np.array([stokes_fall(st.drop_height_m, 0.0, v)[1] for v in vt])
+    m50 = mat.solid.density_kg_m3 * math.pi / 6 * d50 ** 3
+    vt50 = float(terminal_velocity(m50, math.pi / 6 * d50 ** 3, st.air_viscosity_Pa_s))
+    v50 = stokes_fall(st.drop_height_m, 0.0, vt50)[1]
     rmin = float(rad.min())
     rho_min = min(dem.species[b[2]].density_kg_m3 for b in bodies)
     dt = st.time_step_safety * rayleigh_time_step(rmin, rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
     vel = np.zeros((n_p + len(wpos), 3))
-    vel[:n_p, 2] = -v0
+    vel[:n_p, 2] = -np.repeat(v_in, [len(b[1]) for b in bodies])
     top = float(ppos[:, 2].max())
+    v_max = float(max(v_in.max(), stokes_fall(top, float(v_in.max()), float(vt.max()))[1]))
     eng = Dem(np.concatenate([ppos, wpos]), np.concatenate([rad, wrad]),
               np.concatenate([rho, np.full(len(wpos), mat.solid.density_kg_m3)]),
               np.concatenate([spec, np.full(len(wpos), wall_species)]), par, width_m=W, time_step_s=dt,
               clump_id=np.concatenate([cid, -np.ones(len(wpos), np.int64)]),
               fixed=np.r_[np.zeros(n_p, bool), np.ones(len(wpos), bool)], velocity_m_s=vel,
-              walls=Walls(substrate=True), skin_m=SKIN_FRACTION * rmin,
-              law=st.contact,
-              domain=(-L, 2 * L, -1e-3, top + 10 * H), max_speed_m_s=20.0 * v0 + 5.0)
-    # --- pour, then settle ---
-    g = 9.81
-    fall = max(0.0, top - H)          # the last body's fall onto the bed: fall = v0 t + g t^2 / 2
-    t_land = (math.sqrt(v0 * v0 + 2.0 * g * fall) - v0) / g
-    mov = eng.bfixed == 0
-    powder = np.r_[np.ones(n_p, bool), np.zeros(len(wpos), bool)]
-    rad_all, rho_all = np.concatenate([rad, wrad]), np.concatenate([rho, np.zeros(len(wpos))])
-    spec_all = np.concatenate([spec, np.zeros(len(wpos), np.int64)])
-    rho_solid = np.array([s.density_kg_m3 for s in dem.species])
+              walls=Walls(substrate=True), skin_m=SKIN_FRACTION * rmin, law=st.contact,
+              domain=(-L, 2 * L, -1e-3, top + 10 * H), max_speed_m_s=20.0 * v_max + 5.0,
+              air_viscosity_Pa_s=st.air_viscosity_Pa_s)
     x0, x1 = st.wall_margin_d90 * d90, L - st.wall_margin_d90 * d90
-    if x1 - x0 < d90:
-        raise InputError("wall_margin_d90", st.wall_margin_d90, f"leaves no measuring box in a cup of {L:g} m")
-    z0 = st.bottom_margin_d90 * d90
+    # the top of the rain reaches the fill height (a D50 sphere's fall; the settle checks the rest)
+    t_land = stokes_fall(max(0.0, top - H), v50, vt50)[0]
+    return Cup(material=mat, settings=st, seed=int(seed), engine=eng, bodies=len(bodies), spheres=n_p,
+               wall_spheres=len(wpos), d50_m=d50, d90_m=d90, length_m=L, width_m=W, box_x_m=(x0, x1),
+               box_z0_m=st.bottom_margin_d90 * d90, radius_m=np.concatenate([rad, wrad]),
+               density_kg_m3=np.concatenate([rho, np.zeros(len(wpos))]),
+               species=np.concatenate([spec, np.zeros(len(wpos), np.int64)]),
+               solid_density_kg_m3=np.array([s.density_kg_m3 for s in dem.species]),
+               impact_speed_m_s=v50, land_time_s=t_land)
 
-    def powder_now():
-        active = np.empty(eng.n_spheres, bool)
-        active[eng.order] = eng.bactive[eng.sbody] != 0
-        keep = powder & active
-        return eng.sphere_positions()[keep], rad_all[keep], rho_all[keep], spec_all[keep]
 
-    def strike_off():
-        """(box, mass, packing, surface p5) of the powder as it lies now."""
-        P, Rr, RHO, SP = powder_now()
-        _, _, hm = height_map(P, Rr, (x0, x1), (0.0, W), 0.25 * d50, 0.0, W)
-        surf = float(np.percentile(hm, 5))
-        z1 = surf - st.top_margin_d90 * d90
-        if z1 - z0 < d90:
-            return None, 0.0, math.nan, surf
-        box = (x0, x1, 0.0, W, z0, z1)
-        m, phi = measure_box(P, Rr, RHO, SP, rho_solid, box, W)
-        return box, m, phi, surf
-
-    chunk = max(1, int(round(st.check_interval_s / dt)))
-    n_min = int(round((t_land + st.min_settle_time_s) / dt))
-    n_max = int(round(st.max_time_s / dt))
-    bar = tqdm(total=n_max, unit="step", desc=f"bulk density {mat.key} s{seed}", mininterval=1.0) \
-        if progress else None
-    phi_prev, settled, v_med = math.nan, False, math.inf
-    try:
-        while eng.steps < n_max:
-            if eng.steps * dt >= t_land and st.gravity_factor != 1.0:
-                eng.gravity = GRAVITY * st.gravity_factor
-            eng.run(min(chunk, n_max - eng.steps))
-            eng.rebuild()     # a chunk that ends on a stale Verlet list must not start the next one
-            v_med = float(np.median(np.linalg.norm(eng.bv[mov & (eng.bactive != 0)], axis=1)))
-            if bar is not None:
-                bar.n = eng.steps
-                bar.set_postfix_str(f"median speed {v_med:.2e} m/s, packing {phi_prev:.4f}", refresh=False)
-                bar.refresh()
-            if eng.steps >= n_min:
-                box, _, phi, surf = strike_off()
-                if box is None:       # the bed only compacts from here: no box will fit
-                    break
-                settled = bool(abs(phi - phi_prev) < st.packing_tolerance and v_med < st.settle_speed_m_s)
-                phi_prev = phi
-                if settled:
-                    break
-    finally:
-        if bar is not None:
-            bar.close()
+def pour(material: str = "peek", *, seed: int = 0, settings: BulkDensitySettings | dict | None = None,
+         progress: bool = False) -> Cup:
+    """Fill the cup and let the powder settle (the poured state, before any tap)."""
+    st = BulkDensitySettings.build(settings)
+    cup = fill_cup(material, seed, st)
+    eng = cup.engine
+    if st.gravity_factor != 1.0:      # a centrifuge after the rain has landed
+        eng.run(int(round(min(cup.land_time_s, st.max_time_s) / eng.dt)))
+        eng.rebuild()
+        eng.gravity = GRAVITY * st.gravity_factor
+    cup.settle(max(0.0, cup.land_time_s + st.min_settle_time_s - eng.time_s), st.max_time_s - eng.time_s,
+               f"bulk density {cup.material.key} s{seed}", progress)
     eng.gravity = GRAVITY
-    # --- strike off and measure ---
-    box, m_box, phi, surf = strike_off()
-    if box is None:
-        raise InputError("fill_height_d50", st.fill_height_d50, f"the settled powder (surface {surf:.3g} m) leaves "
-                         "less than one D90 between the bottom and top margins; pour more")
-    P, Rr, RHO, SP = powder_now()
-    x0, x1, _, _, z0, z1 = box
-    vol = (x1 - x0) * W * (z1 - z0)
-    edges = np.arange(0.0, surf + 1e-12, st.profile_bin_d50 * d50)
-    prof = packing_profile(P, Rr, RHO, SP, rho_solid, (x0, x1), (0.0, W), edges, W)
-    rho_b = m_box / vol
-    over = rho_b * g * (surf - 0.5 * (z0 + z1))
-    tap = mat.powder.tap_density_kg_m3
-    ke = eng.kinetic_energy() / max(1, int(np.count_nonzero(mov & (eng.bactive != 0))))
-    return BulkDensityResult(
-        material=mat.key, seed=int(seed), density_kg_m3=rho_b, density_g_cm3=rho_b / 1000.0, packing_fraction=phi,
-        tap_density_g_cm3=tap / 1000.0, ratio_to_tap=rho_b / tap, spheres=n_p, bodies=len(bodies),
-        wall_spheres=len(wpos), mass_in_box_kg=m_box, box_m=box, surface_p5_m=surf, overburden_Pa=over,
-        iso60_overburden_Pa=rho_b * g * 0.5 * ISO60_CUP_DEPTH_M,
-        profile_z_m=list(0.5 * (edges[1:] + edges[:-1])), profile_packing=[float(v) for v in prof],
-        impact_speed_m_s=v0, time_step_s=dt, steps=int(eng.steps), simulated_time_s=float(eng.time_s),
-        kinetic_energy_per_body_J=float(ke), median_speed_m_s=v_med, settled=settled, particles_lost=int(eng.lost),
-        wall_s=time.perf_counter() - t_wall, settings=st)
+    return cup
+
+
+def simulated_bulk_density(material: str = "peek", *, seed: int = 0, settings: BulkDensitySettings | dict | None = None,
+                           progress: bool = False) -> BulkDensityResult:
+    """Pour the material's DEM powder into a cup, settle, strike off, measure (module doc)."""
+    t_wall = time.perf_counter()
+    cup = pour(material, seed=seed, settings=settings, progress=progress)
+    return cup.result(time.perf_counter() - t_wall)
 
 
 class BulkDensitySummary(BaseModel):
@@ -399,16 +544,18 @@ class BulkDensitySummary(BaseModel):
     runs: list[BulkDensityResult]
 
 
-def bulk_density_over_seeds(material: str = "peek", *, seeds=(0,), settings=None,
-                            progress: bool = False) -> BulkDensitySummary:
-    """simulated_bulk_density for each seed, and the mean with its 95 % interval."""
+def check_seeds(seeds) -> list[int]:
+    """1 to MAX_SEEDS seeds, each an integer in [0, 2**32 - 1]."""
     seeds = list(seeds)
     if not 1 <= len(seeds) <= MAX_SEEDS or any(isinstance(s, bool) or not isinstance(s, (int, np.integer))
                                                or not 0 <= s <= 2**32 - 1 for s in seeds):
         raise InputError("seeds", seeds if len(seeds) <= 10 else f"{len(seeds)} seeds",
                          f"must be 1 to {MAX_SEEDS} seeds, each an integer in [0, 2**32 - 1]")
-    seeds = [int(s) for s in seeds]
-    runs = [simulated_bulk_density(material, seed=s, settings=settings, progress=progress) for s in seeds]
+    return [int(s) for s in seeds]
+
+
+def summarize(runs: list[BulkDensityResult]) -> BulkDensitySummary:
+    """The mean of poured cups, with its 95 % interval."""
     rho = np.array([r.density_kg_m3 for r in runs])
     hw = mean_halfwidth95(rho) if len(rho) > 1 else None
     tap = runs[0].tap_density_g_cm3
@@ -416,7 +563,14 @@ def bulk_density_over_seeds(material: str = "peek", *, seeds=(0,), settings=None
                               density_g_cm3=float(rho.mean()) / 1000.0, density_ci95_kg_m3=hw,
                               packing_fraction=float(np.mean([r.packing_fraction for r in runs])),
                               tap_density_g_cm3=tap, ratio_to_tap=float(rho.mean()) / 1000.0 / tap,
-                              seeds=seeds, runs=runs)
+                              seeds=[r.seed for r in runs], runs=runs)
+
+
+def bulk_density_over_seeds(material: str = "peek", *, seeds=(0,), settings=None,
+                            progress: bool = False) -> BulkDensitySummary:
+    """simulated_bulk_density for each seed, and the mean with its 95 % interval."""
+    return summarize([simulated_bulk_density(material, seed=s, settings=settings, progress=progress)
+                      for s in check_seeds(seeds)])
 
 
 def plot_packing_profile(runs: list[BulkDensityResult], path) -> str:

@@ -559,7 +559,7 @@ def study_bulk_density(material: str, root, bulk_density_kg_m3, case: dict | Non
     mat = load_material(material)
     c = dict(case or {})
     st = dict(settings or {})
-    for k in ("psd_truncation", "time_step_safety"):
+    for k in ("psd_truncation", "time_step_safety", "pair_scales"):
         if k in c:
             st.setdefault(k, c[k])
     # the runs' contact law (a case may still name its rolling model by the old key)

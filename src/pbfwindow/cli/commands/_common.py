@@ -154,9 +154,23 @@ def print_files(files):
 
 def print_bulk_density(res):
     """One line: rho_bulk,DEM against the material's measured (tap) density."""
-    print(f"{res.material}: rho_bulk,DEM = {res.density_g_cm3:.4f} g/cm3 (packing {res.packing_fraction:.3f}, "
+    print(f"{res.material}: poured rho_bulk,DEM = {res.density_g_cm3:.4f} g/cm3 (packing {res.packing_fraction:.3f}, "
           f"{res.spheres} spheres, seed {res.seed}) vs measured tap density {res.tap_density_g_cm3:.4f} g/cm3 "
           f"(ratio {res.ratio_to_tap:.3f})")
+
+
+def print_tap_density(summary):
+    """Each seed's poured and tapped density and Hausner ratio, then the means."""
+    for r in summary.runs:
+        state = "converged" if r.converged else "NOT converged"
+        print(f"{r.material} seed {r.seed}: poured {r.poured_density_kg_m3 / 1000:.4f} g/cm3, tapped "
+              f"{r.tapped_density_g_cm3:.4f} g/cm3 after {r.taps} taps ({state}), Hausner ratio {r.hausner_ratio:.3f}, "
+              f"{r.wall_s:.0f} s")
+    hw = "" if summary.tapped_density_ci95_kg_m3 is None else f" +- {summary.tapped_density_ci95_kg_m3 / 1000:.4f} (95 %)"
+    print(f"{summary.material}: tapped DEM density {summary.tapped_density_g_cm3:.4f} g/cm3{hw} over "
+          f"{len(summary.runs)} seed(s) vs measured tap density {summary.tap_density_g_cm3:.4f} g/cm3 (ratio "
+          f"{summary.ratio_to_tap:.3f}); poured {summary.poured_density_kg_m3 / 1000:.4f} g/cm3, Hausner ratio "
+          f"{summary.hausner_ratio:.3f}")
 
 
 def print_trends(trends: dict | None):
