@@ -1,4 +1,4 @@
-"""Angle of repose of a small PEEK heap."""
+"""Angle of repose of a small PEEK heap, and a blend's heap with its fibre clumps."""
 
 import numpy as np
 
@@ -26,3 +26,15 @@ def test_heap_is_reproducible_for_a_seed():
     a = angle_of_repose("peek", particles=100, seed=3, settle_time_s=0.3e-3, check_time_s=1e-5)
     b = angle_of_repose("peek", particles=100, seed=3, settle_time_s=0.3e-3, check_time_s=1e-5)
     assert a.angle_deg == b.angle_deg and np.array_equal(a.profile_z_m, b.profile_z_m)
+
+
+def test_a_blend_heap_holds_its_fibre_clumps():
+    """PEEK/CF_30wt%: the spheres counted, the fibres (coarse-grained 3x, as the study's) added by
+    their mass fraction as clumps, with the calibrated law's sub-models."""
+    from pbfwindow.spreading.dem.law import ContactLaw
+    from pbfwindow.spreading.dem.params import PairScales
+    r = angle_of_repose("peek-cf30", particles=60, seed=2, settle_time_s=0.05e-3, check_time_s=1e-5,
+                        fibre_coarse_grain=3.0, contact=ContactLaw(cohesion="jkr_edem", rolling="edem"),
+                        pair_scales=PairScales(surface_energy=2.0))
+    assert r.clumps >= 3 and r.particles > 60 + 3 * r.clumps
+    assert np.isfinite(r.angle_deg) and r.height_m > 0

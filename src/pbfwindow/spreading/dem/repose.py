@@ -1,7 +1,8 @@
 """Angle of repose of a heap (the test the contact parameters were calibrated on).
 
-A ridge-shaped heap (periodic in y) is built by depositing the powder with a
-triangular distribution of drop positions onto a fixed particle base, then
+A ridge-shaped heap (periodic in y) is built by depositing the powder (the spreading
+runs' bodies: a blend's fibres as clumps) with a triangular distribution of drop
+positions onto a fixed particle base, then
 released under gravity and cohesion until it stops.  The angle is fitted to
 the top-surface profile of each flank between 20 % and 80 % of the heap height.
 """
@@ -14,10 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import InputError
+from .case import SpreadCase
 from .engine import Dem, Walls
 from .factory import _deposit, deposit
-from .params import load_dem, pair_table, rayleigh_time_step
-from .psd import fit_psd
+from .law import DEFAULT_LAW, ContactLaw
+from .params import PairScales, load_dem, pair_table, rayleigh_time_step, scaled_dem
+from .powder import coarse_grain_scale, make_powder, species_psds
 
 
 @dataclass
@@ -26,12 +29,13 @@ class ReposeResult:
     left_deg: float
     right_deg: float
     height_m: float
-    particles: int
+    particles: int               # spheres in the heap (a clump's each)
     steps: int
     kinetic_energy_J: float
     angle_later_deg: float       # after a further `check_time_s`: a stable heap keeps its angle
     profile_x_m: np.ndarray
     profile_z_m: np.ndarray
+    clumps: int = 0              # fibre clumps among the heap's bodies
 
 
 def surface_angle(x, z, r, bin_m):
@@ -80,17 +84,24 @@ def angle_of_repose(material: str = "peek", *, particles: int = 600, seed: int =
                     width_m: float = 0.25e-3, half_base_m: float = 0.6e-3,
                     shear_modulus_Pa: float | None = 1e7, psd_truncation=(0.05, 0.99),
                     settle_time_s: float = 3e-3, base_thickness_m: float = 0.05e-3,
-                    check_time_s: float = 0.5e-3) -> ReposeResult:
-    """Build, release and measure a heap of `particles` spheres of the first species."""
+                    check_time_s: float = 0.5e-3, contact: ContactLaw = DEFAULT_LAW,
+                    pair_scales: PairScales | None = None, fibre_coarse_grain: float = 1.0) -> ReposeResult:
+    """Build, release and measure a heap of the material's powder: `particles` spheres of its
+    first sphere species and the other species by mass fraction (a blend's fibres as the
+    spreading runs' clumps, coarse-grained by fibre_coarse_grain), on a base of the first
+    species' spheres; with the contact law and pair scales of a (calibrated) powder."""
     if particles < 50:
         raise InputError("particles", particles, "needs >= 50 for a measurable heap")
-    dem = load_dem(material, shear_modulus_Pa)
-    par = pair_table(dem)
+    dem = scaled_dem(load_dem(material, shear_modulus_Pa), pair_scales)
     s0 = next((k for k, s in enumerate(dem.species) if s.shape == "sphere"), None)
     if s0 is None:
         raise InputError("material", material, "has no sphere species for a heap")
+    case = SpreadCase.build(material=str(material), particles=int(particles), seed=int(seed),
+                            psd_truncation=tuple(psd_truncation), fibre_coarse_grain=fibre_coarse_grain,
+                            shear_modulus_Pa=shear_modulus_Pa)
+    par = pair_table(dem, coarse_grain_scale(dem, fibre_coarse_grain), contact)
     sp = dem.species[s0]
-    psd = fit_psd(sp.d10_um * 1e-6, sp.d50_um * 1e-6, sp.d90_um * 1e-6, tuple(psd_truncation))
+    psd = species_psds(case, dem)[s0]
     rng = np.random.default_rng(seed)
     L = 2.5 * half_base_m
     nb = int(1.6 * 0.35 * 2 * L * width_m * base_thickness_m / psd.mean_volume_m3())
@@ -99,25 +110,32 @@ def angle_of_repose(material: str = "peek", *, particles: int = 600, seed: int =
     bpos = deposit([(np.zeros((1, 3)), np.array([0.5 * d])) for d in db], (-L, L), width_m, rng)
     keep = bpos[:, 2] + 0.5 * db <= base_thickness_m
     bpos, db = bpos[keep], db[keep]
-    d = psd.sample(particles, rng)
+    bodies = make_powder(case, dem, rng)
+    nh = len(bodies)
     # triangular drop distribution -> a steep ridge that then relaxes to its angle
     rng2 = np.random.default_rng(seed + 1)
-    tri = rng2.triangular(-half_base_m, 0.0, half_base_m, size=(particles, 1, 2))
-    tri[:, :, 1] = rng2.uniform(0, width_m, (particles, 1))
-    out = np.zeros((particles, 3))
+    tri = rng2.triangular(-half_base_m, 0.0, half_base_m, size=(nh, 1, 2))
+    tri[:, :, 1] = rng2.uniform(0, width_m, (nh, 1))
+    offs = np.concatenate([b[0] for b in bodies])
+    hrad = np.concatenate([b[1] for b in bodies])
+    start = np.r_[0, np.cumsum([len(b[1]) for b in bodies])].astype(np.int64)
+    out = np.zeros((len(hrad), 3))
     _deposit((np.ascontiguousarray(bpos), np.ascontiguousarray(0.5 * db)),
-             (np.zeros((particles, 3)), 0.5 * d, np.arange(particles + 1, dtype=np.int64)), tri,
+             (np.ascontiguousarray(offs), np.ascontiguousarray(hrad), start), tri,
              (float(width_m), 0.0, np.zeros(3)), out, int(seed))
     out[:, 1] %= width_m
-    pos = out
-    allpos = np.concatenate([bpos, pos])
-    rad = np.concatenate([0.5 * db, 0.5 * d])
-    fixed = np.r_[np.ones(len(db), bool), np.zeros(particles, bool)]
+    allpos = np.concatenate([bpos, out])
+    rad = np.concatenate([0.5 * db, hrad])
+    rho = np.concatenate([np.full(len(db), sp.density_kg_m3)] + [np.full(len(b[1]), b[3]) for b in bodies])
+    spec = np.concatenate([np.full(len(db), s0)] + [np.full(len(b[1]), b[2]) for b in bodies]).astype(np.int64)
+    cid = np.concatenate([-np.ones(len(db), np.int64)]
+                         + [np.full(len(b[1]), k if len(b[1]) > 1 else -1, np.int64) for k, b in enumerate(bodies)])
+    fixed = np.r_[np.ones(len(db), bool), np.zeros(len(hrad), bool)]
     rmin = rad.min()
-    dt = 0.2 * rayleigh_time_step(rmin, sp.density_kg_m3, dem.shear_modulus_Pa, dem.poisson_ratio)
-    eng = Dem(allpos, rad, sp.density_kg_m3, np.full(len(rad), s0), par, width_m=width_m,
-              time_step_s=dt, fixed=fixed, walls=Walls(substrate=True),
-              domain=(-2 * L, 2 * L, -1e-3, 0.05))
+    rho_min = min(s.density_kg_m3 for s in dem.species)
+    dt = 0.2 * rayleigh_time_step(rmin, rho_min, dem.shear_modulus_Pa, dem.poisson_ratio)
+    eng = Dem(allpos, rad, rho, spec, par, width_m=width_m, time_step_s=dt, clump_id=cid, fixed=fixed,
+              walls=Walls(substrate=True), law=contact, domain=(-2 * L, 2 * L, -1e-3, 0.05))
     mov = eng.bfixed[eng.sbody] == 0
 
     def measure():
@@ -129,4 +147,5 @@ def angle_of_repose(material: str = "peek", *, particles: int = 600, seed: int =
     ke = eng.kinetic_energy()
     eng.run(int(round(check_time_s / dt)))
     later = measure()[0]
-    return ReposeResult(ang, left, right, H, particles, eng.steps, ke, later, xc, top)
+    return ReposeResult(ang, left, right, H, len(hrad), eng.steps, ke, later, xc, top,
+                        clumps=sum(len(b[1]) > 1 for b in bodies))
