@@ -33,6 +33,7 @@ from ..sintering.track import (DEFAULT_MESH, SinteringSettings, SweepPoint, chec
 from ..sintering.window import LaserWindow, NoWindow
 from ..spreading.bulk_density import BulkDensityResult
 from ..spreading.lammps.run import check_case_lammps
+from ..spreading.powder_calibration import apply_powder_calibration
 from ..spreading.study import (MAX_SEEDS, as_layer_region, check_layer_region, check_spreading_study,
                                run_spreading_study, study_cases)
 from ..spreading.window import SpreadingWindow, make_criteria
@@ -48,6 +49,9 @@ class SpreadingSection(BaseModel):
     thicknesses_mm: Optional[list[LayerThicknessMM()]] = None
     choose_speed_m_s: Number(gt=0, optional=True) = None
     case: dict = Field(default_factory=dict)       # SpreadCase fields (bed, particles, ...)
+    # a powder calibration file (`pbfwindow calibrate-powder`): the runs' (and the cup's) powder
+    # becomes the calibrated one (spreading.powder_calibration.apply_powder_calibration)
+    powder_calibration: Optional[str] = None
     engine: Literal["builtin", "lammps"] = "builtin"
     lammps: dict = Field(default_factory=dict)     # ranks, launcher (a known MPI launcher), timeout_s
     criteria: dict = Field(default_factory=dict)   # spreading_window.WindowCriteria fields
@@ -158,6 +162,16 @@ class StudyCase(BaseModel):
         return cls.build(read_toml(path, "CASE.toml"))
 
 
+def spreading_case(case: StudyCase) -> dict:
+    """The spreading runs' case fields: the section's, on the calibrated powder where it names a
+    powder calibration file."""
+    sp = case.spreading
+    if not sp.powder_calibration:
+        return sp.case
+    what = "spreading.powder_calibration"
+    return apply_powder_calibration(sp.case, read_json(sp.powder_calibration, what), case.material, what)
+
+
 def check_study(case: StudyCase, workers: int | None = None) -> Material:
     """The whole case checked before the first run starts, every file it names included: the
     material, the spreading study (each run's case and cost, criteria, the speed to choose at),
@@ -166,10 +180,11 @@ def check_study(case: StudyCase, workers: int | None = None) -> Material:
     Returns the material stage 2 uses (with the calibration's optics)."""
     sp, si = case.spreading, case.sintering
     points = check_spreading_study(case.material, design=sp.design, seeds=sp.seeds, speeds_m_s=sp.speeds_m_s,
-                                   thicknesses_mm=sp.thicknesses_mm, case=sp.case, criteria=sp.criteria,
+                                   thicknesses_mm=sp.thicknesses_mm, case=spreading_case(case), criteria=sp.criteria,
                                    choose_speed_m_s=sp.choose_speed_m_s, engine=sp.engine, lammps=sp.lammps,
                                    workers=workers)
-    check_layer_region(sp.layer_region or None, study_cases(case.material, points, 1, sp.case, engine=sp.engine))
+    check_layer_region(sp.layer_region or None, study_cases(case.material, points, 1, spreading_case(case),
+                                                         engine=sp.engine))
     if si.points is not None:       # the window of every stage-2 sweep is fitted to them
         check_window_points(check_points(si.points, "sintering.points"), "sintering.points", si.points)
     mat = load_material(case.material)
@@ -209,7 +224,7 @@ def run_study(case: StudyCase, out_dir="study-out", *, scheduler: str | None = "
                             keep=STUDY_KEEP, command="study")
     sp = case.spreading
     stage1 = run_spreading_study(case.material, design=sp.design, seeds=sp.seeds, speeds_m_s=sp.speeds_m_s,
-                                 thicknesses_mm=sp.thicknesses_mm, case=sp.case, criteria=sp.criteria,
+                                 thicknesses_mm=sp.thicknesses_mm, case=spreading_case(case), criteria=sp.criteria,
                                  choose_speed_m_s=sp.choose_speed_m_s, out_dir=inside(root, "spreading"),
                                  scheduler=scheduler, workers=workers, progress=progress,
                                  engine=sp.engine, lammps=sp.lammps, overwrite=True,

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from ...errors import InputError
+from ...io import read_json
 from ...schema import arg_int, arg_layer_thickness_mm, arg_number
 from ...spreading.dem.case import SpreadCase
 from ...spreading.dem.cost import check_spread_cost
 from ...spreading.dem.scenario import spread_cost
 from ...spreading.engines import spread_engine
+from ...spreading.powder_calibration import apply_powder_calibration
 from ._common import RANKS_MAX
 
 NAME = "spread"
@@ -55,6 +57,9 @@ def add_arguments(p):
     p.add_argument("--shear-modulus-pa", type=arg_number(gt=0), help="override the material's DEM shear modulus")
     p.add_argument("--fibre-coarse-grain", type=arg_number(), help="fibre coarse-graining factor (>= 1)")
     p.add_argument("--snapshots", type=arg_int(ge=0, le=10000), help="VTU snapshots during spreading (default 10)")
+    p.add_argument("--powder-calibration", metavar="powder_calibration.json",
+                   help="the calibrated powder (`pbfwindow calibrate-powder`): its law, shear modulus and pair "
+                        "scales replace the case's")
     p.add_argument("--out", default="spread_out", metavar="DIR", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     p.add_argument("--overwrite", action="store_true",
@@ -80,9 +85,13 @@ def case_from_args(args):
         if v is not None:
             kw[fieldname] = v * f if f is not None else v
     try:
-        return SpreadCase.from_toml(args.case, **kw) if args.case else SpreadCase.build(**kw)
+        case = SpreadCase.from_toml(args.case, **kw) if args.case else SpreadCase.build(**kw)
     except InputError as exc:
         raise _as_flag(exc, args) from None
+    if getattr(args, "powder_calibration", None):
+        case = apply_powder_calibration(case, read_json(args.powder_calibration, "--powder-calibration"),
+                                        what="--powder-calibration")
+    return case
 
 
 def _as_flag(exc: InputError, args) -> InputError:

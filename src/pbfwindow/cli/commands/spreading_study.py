@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from ...io import read_toml
+from ...io import read_json, read_toml
+from ...spreading.powder_calibration import apply_powder_calibration
 from ...limits import MAX_SEEDS
 from ...schema import arg_int, arg_layer_thickness_mm, arg_number
 from ...spreading.study import run_spreading_study
@@ -43,6 +44,9 @@ def add_arguments(p):
     p.add_argument("--out", default="spreading-out", metavar="DIR")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the results of another case in --out (default: refuse them)")
+    p.add_argument("--powder-calibration", metavar="powder_calibration.json", default=None,
+                   help="spread the calibrated powder (`pbfwindow calibrate-powder`): its law, shear modulus and "
+                        "pair scales replace the case's")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -54,6 +58,9 @@ def case_overrides(args) -> dict:
         case["bed_length_m"] = args.bed_length_mm * 1e-3
     if args.bed_width_mm is not None:
         case["bed_width_m"] = args.bed_width_mm * 1e-3
+    if args.powder_calibration:
+        case = apply_powder_calibration(case, read_json(args.powder_calibration, "--powder-calibration"),
+                                        args.material, "--powder-calibration")
     return case
 
 

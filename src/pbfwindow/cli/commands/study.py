@@ -30,6 +30,9 @@ def add_arguments(p):
                    help="MPI ranks per LAMMPS run (with --engine lammps)")
     p.add_argument("--launcher", default=None, help="LAMMPS launcher, e.g. 'mpirun -np {ranks}'")
     p.add_argument("--lammps", metavar="EXE", default=None, help="LAMMPS executable")
+    p.add_argument("--powder-calibration", metavar="powder_calibration.json", default=None,
+                   help="spread the calibrated powder (`pbfwindow calibrate-powder`; same as [spreading] "
+                        "powder_calibration)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -44,8 +47,9 @@ def run(args) -> int:
                                           "\"lammps\" in the case), or leave it out for the built-in engine")
     lmp = dict(sp.lammps, **{k: v for k, v in (("ranks", args.ranks), ("launcher", args.launcher),
                                                  ("executable", args.lammps)) if v is not None})
-    case = case.model_copy(update={"spreading": sp.model_copy(update={"engine": args.engine or sp.engine,
-                                                                       "lammps": lmp})})
+    case = case.model_copy(update={"spreading": sp.model_copy(update={
+        "engine": args.engine or sp.engine, "lammps": lmp,
+        "powder_calibration": args.powder_calibration or sp.powder_calibration})})
     if args.heterogeneous:
         case = case.model_copy(update={"sintering": case.sintering.model_copy(update={"heterogeneous": True})})
     study = run_study(case, args.out, scheduler=None if args.scheduler == "none" else args.scheduler,
