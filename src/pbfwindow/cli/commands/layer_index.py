@@ -7,7 +7,7 @@ from ...schema import arg_int, arg_layer_thickness_mm, arg_number
 from ...spreading.layer_index import MAX_LAYERS, run_layer_index_study
 from ._common import (add_material, add_verbose, check_workers_flag, named_by_flag, print_files, scheduler_arg,
                       workers_arg)
-from .spreading_study import case_overrides
+from .spreading_study import add_powder_calibration, case_overrides
 
 NAME = "layer-index"
 HELP = "spread N layers onto each other at one point and measure each layer index (does the layer settle?)"
@@ -33,6 +33,7 @@ def add_arguments(p):
     p.add_argument("--out", default="layer-index-out", metavar="DIR", help="output folder (default layer-index-out)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the results of another case in --out (default: refuse them)")
+    add_powder_calibration(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     add_verbose(p)
 

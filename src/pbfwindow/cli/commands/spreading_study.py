@@ -45,11 +45,16 @@ def add_arguments(p):
                    help="output folder: spreading.csv, the window, trends and plots (default spreading-out)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the results of another case in --out (default: refuse them)")
+    add_powder_calibration(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_verbose(p)
+
+
+def add_powder_calibration(p):
+    """--powder-calibration, read by case_overrides."""
     p.add_argument("--powder-calibration", metavar="powder_calibration.json", default=None,
                    help="spread the calibrated powder (`pbfwindow calibrate-powder`): its law, shear modulus and "
                         "pair scales replace the case's")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    add_verbose(p)
 
 
 def case_overrides(args) -> dict:
