@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pbfwindow.errors import InputError
-from pbfwindow.spreading.bulk_density import (BulkDensitySettings, _par_with_cup_wall, measure_box,
+from pbfwindow.spreading.bulk_density import (DRAG_FREE_POUR, BulkDensitySettings, _par_with_cup_wall, measure_box,
                                               packing_profile, simulated_bulk_density)
 from pbfwindow.spreading.dem import load_dem, pair_table
 from pbfwindow.spreading.dem.law import DEFAULT_LAW
@@ -94,8 +94,9 @@ def test_a_small_real_pour_packs_in_the_physical_range():
     (0.64) and denser than the loosest cohesive packings (~0.35 at this Bond number)."""
     # a small cup, a shorter rain, and G = 1e7 Pa (as the angle-of-repose test) for a ~3x
     # larger time step: minutes, not tens of minutes
-    st = BulkDensitySettings(cup_length_d50=9.0, cup_width_d50=5.0, fill_height_d50=10.0, rain_solid_fraction=0.2,
-                             shear_modulus_Pa=1e7, max_time_s=8e-3)
+    # issue 12's drag-free pour from 25 mm (the gentle air fill, slower to settle, is tap_density's test)
+    st = BulkDensitySettings(**{**DRAG_FREE_POUR, "rain_solid_fraction": 0.2}, cup_length_d50=9.0, cup_width_d50=5.0,
+                             fill_height_d50=10.0, shear_modulus_Pa=1e7, max_time_s=8e-3)
     r = simulated_bulk_density("peek", seed=1, settings=st)
     assert r.settled and r.particles_lost == 0
     assert 0.35 <= r.packing_fraction <= 0.64
