@@ -172,6 +172,45 @@ def test_blow_up_is_retried_at_half_the_step_then_reported(tmp_path, monkeypatch
         spread_and_analyze({"case": case, "run_dir": str(tmp_path / "run2"), "threads": 1})
 
 
+class _TrippingEngine:
+    """A spreading engine whose runs blow up with the roller at the given axis positions, one per
+    attempt (m), and record the time step safety of each."""
+
+    def __init__(self, roller_x_m):
+        self.roller_x_m, self.safeties = list(roller_x_m), []
+
+    def run(self, case, out_dir, **kw):
+        from pbfwindow.spreading.dem.engine import BlowUpError
+        self.safeties.append(case.time_step_safety)
+        x = self.roller_x_m[len(self.safeties) - 1]
+        raise BlowUpError("time_step_s", 1e-8, f"overlap 0.50 at x = {x}", roller_x_m=x, time_s=2e-3,
+                          diameter_m=143e-6)
+
+
+@pytest.mark.parametrize("second_x_m, attempts", [(0.5878e-3 + 100e-6, 2), (0.5878e-3 + 200e-6, 3)])
+def test_a_blow_up_repeated_at_the_same_roller_position_is_a_jam(tmp_path, second_x_m, attempts):
+    """Half the step tripping within a sphere diameter (143 um) of where the full step tripped:
+    a jam, which a finer step repeats, so the ladder stops and says so; farther away it goes on."""
+    from pbfwindow.spreading.study import spread_retrying
+    from pbfwindow.sweep import PointFailed
+    eng = _TrippingEngine([0.5878e-3, second_x_m, 0.5878e-3])
+    case = dict(material="peek", speed_m_s=0.4, layer_thickness_m=0.1e-3, seed=0)
+    with pytest.raises(PointFailed) as ei:
+        spread_retrying(case, tmp_path / "run", eng)
+    assert eng.safeties == [0.2, 0.1, 0.05][:attempts]
+    assert ("jammed" in str(ei.value)) == (attempts == 2)
+    assert "x = 0.6878 mm" in str(ei.value) if attempts == 2 else "safety 0.05" in str(ei.value)
+
+
+def test_blow_up_says_where_it_happened_across_processes():
+    import pickle
+    from pbfwindow.spreading.dem.engine import BlowUpError
+    e = pickle.loads(pickle.dumps(BlowUpError("time_step_s", 1e-8, "overlap", roller_x_m=1e-3, time_s=2e-3,
+                                              diameter_m=1e-4)))
+    assert isinstance(e, BlowUpError) and (e.roller_x_m, e.time_s, e.diameter_m) == (1e-3, 2e-3, 1e-4)
+    assert str(e).startswith("time_step_s = 1e-08 is invalid: overlap")
+
+
 def test_study_tasks_fill_in_the_study_bed_dose_and_blend_coarse_graining(tmp_path):
     from pbfwindow.spreading.study import (DEFAULT_DOSE_FACTOR, STUDY_BED, STUDY_FIBRE_COARSE_GRAIN,
                                            STUDY_SHEAR_MODULUS_PA, study_tasks)

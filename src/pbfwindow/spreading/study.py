@@ -138,11 +138,12 @@ def spread_and_analyze(task: dict) -> dict:
 def spread_retrying(case: dict, run_dir, engine: SpreadEngine = BuiltinEngine()
                     ) -> tuple[dem.SpreadResult, SpreadCase, str, int]:
     """One case on `engine` (resumed where its folder holds a checkpoint), retried on a
-    blow-up (a particle wedged between roller and base at too coarse a step) from scratch at
-    half the time step, in run_dir_dt2, _dt4, ..., BLOWUP_RETRIES times; then PointFailed
-    (at once for a run that failed otherwise).  Returns (result, the case that ran, its folder,
-    retries)."""
-    errors = []
+    blow-up from scratch at half the time step, in run_dir_dt2, _dt4, ..., BLOWUP_RETRIES times;
+    then PointFailed (at once for a run that failed otherwise).  A retry that trips again within
+    a sphere diameter (the run's largest) of the roller position where the coarser step tripped
+    is a jam, not a time-step problem: a finer step would only repeat it, so the ladder stops
+    there (`is_repeat`).  Returns (result, the case that ran, its folder, retries)."""
+    errors, last = [], None
     for attempt in range(BLOWUP_RETRIES + 1):
         c = dict(case)
         c["time_step_safety"] = c.get("time_step_safety", SpreadCase.model_fields["time_step_safety"].default) \
@@ -153,10 +154,25 @@ def spread_retrying(case: dict, run_dir, engine: SpreadEngine = BuiltinEngine()
             return engine.run(ran, folder, resume=True, overwrite=True, progress=False), ran, folder, attempt
         except BlowUpError as exc:
             errors.append(f"safety {ran.time_step_safety:g}: {exc}")
+            if last is not None and is_repeat(last, exc):
+                raise PointFailed(f"u = {ran.speed_m_s} m/s, t = {ran.layer_thickness_m * 1e3:g} mm, "
+                                  f"seed {ran.seed}: jammed: the run tripped at the same roller position "
+                                  f"(x = {exc.roller_x_m * 1e3:.4g} mm) at half the step, so a finer step would "
+                                  "repeat it (a particle wedged by the roller, not a time-step problem); "
+                                  + "; ".join(errors)) from None
+            last = exc
         except RunFailed as exc:
             raise PointFailed(str(exc)) from None
     raise PointFailed(f"u = {ran.speed_m_s} m/s, t = {ran.layer_thickness_m * 1e3:g} mm, "
                       f"seed {ran.seed}: " + "; ".join(errors)) from None
+
+
+def is_repeat(before: BlowUpError, now: BlowUpError) -> bool:
+    """Whether two blow-ups of one case happened at one roller position: within the diameter of
+    the run's largest sphere (a wedged particle trips where the roller meets it, whatever the step)."""
+    if before.roller_x_m is None or now.roller_x_m is None:
+        return False
+    return abs(now.roller_x_m - before.roller_x_m) < max(before.diameter_m, now.diameter_m)
 
 
 def as_layer_region(region: LayerRegion | dict | None) -> LayerRegion:

@@ -91,6 +91,8 @@ def test_blow_up_guard_names_time_step(peek_table):
     with pytest.raises(BlowUpError) as ei:
         d.run(5000)
     assert "time_step_s" in str(ei.value) and "try time_step_s <=" in str(ei.value)
+    assert ei.value.roller_x_m is None and ei.value.time_s == pytest.approx(d.time_s)     # no roller: where in time
+    assert ei.value.diameter_m == 2 * r.max()
 
 
 def test_initial_overlap_is_refused(peek_table):
@@ -210,3 +212,66 @@ def test_neighbour_list_is_every_pair_in_reach_once(width):
     # the transposed index lists every slot of j once
     assert sorted(tslot.tolist()) == list(range(len(nj)))
     assert all(np.all(nj[tslot[tstart[k]:tstart[k + 1]]] == k) for k in range(n))
+
+
+def _roller_behind(sphere_x, sphere_z, r, R, bottom, u, lead=5e-6):
+    """A roller (axis along y) whose lowest point is at `bottom`, its surface `lead` behind a
+    sphere (radius r at x, z), advancing on it at u."""
+    ez = sphere_z - (R + bottom)
+    x0 = sphere_x - np.sqrt((R + r) ** 2 - ez ** 2) - lead
+    return Walls(roller=True, roller_x0_m=x0, roller_z_m=R + bottom, roller_radius_m=R, speed_m_s=u,
+                 omega_rad_s=5.0)
+
+
+def test_roller_wakes_and_pushes_a_frozen_sphere_it_touches(peek_table):
+    """A frozen sphere standing above the roller's lowest point is woken at the step the roller
+    first touches it (overlap below one step of roller travel) and pushed ahead; before, the
+    roller passed through it."""
+    r, R, u, dt = 25e-6, 0.5e-3, 0.5, 2e-8
+    walls = _roller_behind(0.0, r, r, R, 10e-6, u)
+    d = Dem([[0.0, 0.1e-3, r]], [r], 1300.0, [0], peek_table, width_m=W, time_step_s=dt, walls=walls)
+    assert d.freeze(np.array([True])) == 1
+    woke = []
+
+    def watch(e):
+        if e.bfixed[0] == 0 and not woke:
+            xr = walls.roller_x0_m + u * e.time_s
+            woke.append(R + r - np.hypot(e.sx[0, 0] - xr, e.sx[0, 2] - walls.roller_z_m))
+
+    d.run(8000, callback=watch)
+    assert len(woke) == 1 and 0.0 < woke[0] <= u * dt
+    assert d.bfixed[0] == 0 and d.bx[0, 0] > 50e-6 and d.bv[0, 0] > 0.5 * u     # pushed ahead
+
+
+def test_roller_sweeps_a_base_sphere_it_touches(peek_table):
+    """The roller never meets the base in the spreading scenario (the base lies below base_top,
+    the roller's lowest point a layer above), but the engine does not let it pass through one
+    that stands in its way: the base sphere is released as powder and pushed ahead."""
+    r, R, u = 25e-6, 0.5e-3, 0.2
+    d = Dem([[0.0, 0.1e-3, r]], [r], 1300.0, [0], peek_table, width_m=W, time_step_s=2e-8,
+            fixed=[True], walls=_roller_behind(0.0, r, r, R, 30e-6, u))
+    d.run(10000)                                                # 40 um of roller travel
+    assert d.bfixed[0] == 0 and d.stk[0] == 0 and not d.base_bodies()[0]
+    assert d.bx[0, 0] > 20e-6 and d.bv[0, 0] > 0.5 * u
+
+
+def test_sphere_wedged_between_roller_and_base_squeezes_through(peek_table):
+    """A jam: a free sphere in a pocket of two base spheres, its top 26 um above the roller's
+    lowest point.  Held rigid, the base left it no way out and the roller's travel (not the time
+    step) crushed it past the guard; now the overloaded base spheres give way on their tethers,
+    the sphere sinks into the pocket, passes under the roller, and the base springs back."""
+    rb, rf, L, R, bottom, u = 15e-6, 25e-6, 30e-6, 0.5e-3, 40e-6, 0.2
+    h = rb + np.sqrt((rb + rf) ** 2 - L * L) + 0.1e-6
+    walls = _roller_behind(0.0, h, rf, R, bottom, u)
+    pos = [[-L, 0.1e-3, rb], [L, 0.1e-3, rb], [0.0, 0.1e-3, h]]
+    d = Dem(pos, [rb, rb, rf], 1300.0, [0, 0, 0], peek_table, width_m=W, time_step_s=2e-8,
+            fixed=[True, True, False], walls=walls)
+    worst = []
+    d.run(int((walls.roller_radius_m * 0.2 - walls.roller_x0_m) / u / d.dt),
+          callback=lambda e: worst.append(e._overlaps().max()))
+    x = d.sphere_positions()
+    assert x[2, 0] < walls.roller_x0_m + u * d.time_s - 0.1 * R           # passed under: behind the axis
+    tethered = d.stk[np.argsort(d.order)] > 0
+    assert tethered.tolist() == [True, True, False] and d.base_bodies().sum() == 2
+    assert max(worst) < 0.35                                              # far from the guard's 0.5
+    assert np.linalg.norm(x[:2] - np.array(pos[:2]), axis=1).max() < 0.5 * rb    # held near their anchors

@@ -43,7 +43,23 @@ SKIN_FRACTION = 0.5
 
 
 class BlowUpError(InputError):
-    """The run became unstable: too large a time step (or initial overlaps)."""
+    """The run became unstable: too large a time step (or initial overlaps).  Says where: the
+    roller axis x (None without a roller) and the engine time when the guard tripped, and
+    the diameter of the run's largest sphere (how close two trips must be to be one place)."""
+
+    def __init__(self, field: str, value, allowed: str, hint: str = "", *, roller_x_m=None,
+                 time_s: float = float("nan"), diameter_m: float = float("nan")):
+        super().__init__(field, value, allowed, hint)
+        self.roller_x_m, self.time_s, self.diameter_m = roller_x_m, time_s, diameter_m
+
+    def __reduce__(self):  # picklable with where it happened
+        return (_blow_up, (self.field, self.value, self.allowed, self.hint,
+                           self.roller_x_m, self.time_s, self.diameter_m))
+
+
+def _blow_up(field, value, allowed, hint, roller_x_m, time_s, diameter_m):
+    return BlowUpError(field, value, allowed, hint, roller_x_m=roller_x_m, time_s=time_s,
+                       diameter_m=diameter_m)
 
 
 def _chain_properties(pos, rad, mass):
@@ -168,6 +184,9 @@ class Dem:
         self.svh = np.zeros((n, 3))
         self.swh = np.zeros((n, 3))
         self.sarm = np.zeros((n, 3))
+        self.stk = np.zeros(n)                   # tethers (base spheres that gave way): stiffness,
+        self.stc = np.zeros(n)                   # damping and anchor (give_way)
+        self.sanchor = np.zeros((n, 3))
         self._set_inverse_mass()
         self.sf = np.zeros((n, 3))
         self.st = np.zeros((n, 3))
@@ -192,6 +211,8 @@ class Dem:
         self.max_speed = float(max_speed_m_s)
         self.max_overlap_ratio = float(max_overlap_ratio)
         self.lost = 0
+        self.released = 0        # held bodies released by give_way, and base bodies tethered
+        self.tethered = 0
         self.rebuilds = 0
         self.sphere_steps = 0
         self._place_spheres()
@@ -328,6 +349,64 @@ class Dem:
         self.rebuild()
         return int(hit.sum())
 
+    def give_way(self) -> tuple[int, int]:
+        """Release the held bodies that must give way (`kernels.advance` stopped for them).  One
+        the roller touches is released: a frozen body wakes, a base body becomes powder (the
+        roller sweeps what stands in its way).  One that a moving sphere overlaps by more than
+        kernels.GIVE_WAY_OVERLAP of the smaller radius yields: a frozen body wakes, a base body
+        moves from then on, tethered to where it stood (`_tether`).  Returns (released,
+        tethered)."""
+        held = self.bfixed[self.sbody] != 0
+        act = self.bactive[self.sbody] != 0
+        touched = np.zeros(self.n_spheres, bool)
+        over = np.zeros(self.n_spheres, bool)
+        w = self.walls
+        if w.roller:
+            ex = self.sx[:, 0] - (w.roller_x0_m + w.speed_m_s * self.time_s)
+            ez = self.sx[:, 2] - w.roller_z_m
+            touched = held & act & (np.hypot(ex, ez) < (w.roller_radius_m + self.srad) * (1 + 1e-12))
+        if len(self.nj):
+            i = np.repeat(np.arange(self.n_spheres), np.diff(self.nstart))
+            j = self.nj
+            # the kernel's test, a hair lower (numpy and the compiled kernel round differently)
+            k = (self._overlaps() > K.GIVE_WAY_OVERLAP * (1 - 1e-9)) & (held[i] != held[j]) & act[i] & act[j]
+            over[i[k & held[i]]] = True
+            over[j[k & held[j]]] = True
+        released = np.unique(self.sbody[touched | over])
+        if len(released) == 0:
+            return 0, 0
+        tethered = np.setdiff1d(np.unique(self.sbody[over]), self.sbody[touched])
+        tethered = tethered[self.bfixed[tethered] == BASE]
+        self._tether(tethered)
+        self.bfixed[released] = 0
+        self._set_inverse_mass()
+        self.rebuild()
+        self.released += len(released) - len(tethered)
+        self.tethered += len(tethered)
+        return len(released) - len(tethered), len(tethered)
+
+    def _tether(self, bodies: np.ndarray) -> None:
+        """Let held bodies move, each sphere pulled back to where it stands by a spring-dashpot:
+        the stiffness of a contact of two such spheres at GIVE_WAY_OVERLAP of their radius
+        (the law's normal stiffness there), critically damped for the body's translation.  The
+        base stands for the powder below the layer, which yields where it is overloaded and
+        springs back; a tethered sphere stays base (`base_bodies`)."""
+        b = np.asarray(bodies, np.int64)
+        s = np.flatnonzero(np.isin(self.sbody, b))
+        r = self.srad[s]
+        k = np.array([self.law.normal_stiffness(self.par[q, q], K.GIVE_WAY_OVERLAP * x, 0.5 * x)
+                      for q, x in zip(self.sspec[s], r)])
+        per = self.bm[self.sbody[s]] / np.diff(self.bs)[self.sbody[s]]     # body mass per sphere
+        self.stk[s] = k
+        self.stc[s] = 2.0 * np.sqrt(k * per)
+        self.sanchor[s] = self.sx[s]
+
+    def base_bodies(self) -> np.ndarray:
+        """The bodies of the base: held (BASE) or moving on a tether."""
+        tethered = np.zeros(self.n_bodies, bool)
+        tethered[self.sbody[self.stk > 0.0]] = True
+        return (self.bfixed == BASE) | tethered
+
     def stocked(self, upto: float) -> np.ndarray:
         """Bodies in stock whose feed key is below `upto`, in key order."""
         b = np.flatnonzero(self.bstock < upto)
@@ -379,7 +458,7 @@ class Dem:
         left = steps
         w = self.walls
         while left > 0:
-            done, ov, lost, stale = K.advance(
+            done, ov, lost, stale, give = K.advance(
                 left, self.law.token,
                 K.Setup(self.dt, self.time_s, self.gravity, self.width, self.skin, self.domain, self.par),
                 K.Bodies(self.bx, self.bv, self.bL, self.bq, self.bm, self.bIp, self.bf, self.bt,
@@ -391,7 +470,8 @@ class Dem:
                         self.pti, self.ptj),
                 K.WallState(self.whist, bool(w.substrate), bool(w.roller), float(w.roller_x0_m),
                             float(w.roller_z_m), float(w.roller_radius_m), float(w.speed_m_s),
-                            float(w.omega_rad_s)))
+                            float(w.omega_rad_s)),
+                K.Tethers(np.flatnonzero(self.stk), self.stk, self.stc, self.sanchor))
             left -= done
             self.steps += done
             self.time_s += done * self.dt
@@ -399,7 +479,8 @@ class Dem:
                 (self.bactive[self.sbody] != 0) & (self.bfixed[self.sbody] == 0)))
             self.lost += lost
             self._guard(ov)
-            if stale:            # whatever the chunk: run(1) repeated must stay safe
+            rebuilt = give and any(self.give_way())     # at once, before the overlap grows
+            if stale and not rebuilt:   # whatever the chunk: run(1) repeated must stay safe
                 self.rebuild()
             if callback is not None:
                 callback(self)
@@ -418,20 +499,25 @@ class Dem:
             if vmax > self.max_speed:
                 reason = f"speed {vmax:.3g} m/s exceeds {self.max_speed:.3g} m/s (kinetic energy explosion)"
         if reason:
+            w = self.walls
+            x = w.roller_x0_m + w.speed_m_s * self.time_s if w.roller else None
+            where = f", roller axis at x = {x * 1e3:.4g} mm" if x is not None else ""
             raise BlowUpError("time_step_s", dt,
-                              f"the run became unstable at t = {self.time_s:.4g} s: {reason}",
-                              hint=f"try time_step_s <= {dt / 4:.3g}")
+                              f"the run became unstable at t = {self.time_s:.4g} s{where}: {reason}",
+                              hint=f"try time_step_s <= {dt / 4:.3g}", roller_x_m=x, time_s=self.time_s,
+                              diameter_m=2.0 * float(self.srad.max()) if self.n_spheres else 0.0)
 
     # ------------------------------------------------------------------ restart
     _SAVE = ("order", "sx", "srad", "srho", "sspec", "scid", "sbody", "bs", "bm", "bx", "bv",
              "bL", "bq", "bIp", "bfixed", "bactive", "bstock", "bisclump", "soff", "bf", "bt", "sv", "sw", "svh", "swh",
              "sarm", "sinvm", "sinvI", "sf", "st", "whist", "par", "nstart", "nj", "hist",
-             "tstart", "tslot", "sx0", "domain", "gravity")
+             "tstart", "tslot", "sx0", "domain", "gravity", "stk", "stc", "sanchor")
 
     #: the engine's scalars, stored as named 0-d arrays (name -> type)
     _SCALARS = {"width": float, "dt": float, "time_s": float, "steps": int, "skin": float,
                 "extra": float, "max_speed": float,
-                "max_overlap_ratio": float, "lost": int, "sphere_steps": int, "rebuilds": int}
+                "max_overlap_ratio": float, "lost": int, "sphere_steps": int, "rebuilds": int,
+                "released": int, "tethered": int}
 
     def state_arrays(self) -> dict:
         """Everything needed to continue the run bit for bit, as named numpy arrays."""
@@ -449,8 +535,14 @@ class Dem:
             if k == "bstock" and k not in d:          # a checkpoint from before the stock
                 self.bstock = np.full(len(d["bm"]), np.inf)
                 continue
+            if k in ("stk", "stc", "sanchor") and k not in d:     # from before the tethers
+                setattr(self, k, np.zeros((len(d["srad"]), 3) if k == "sanchor" else len(d["srad"])))
+                continue
             setattr(self, k, np.array(d[k]))
         for k, typ in cls._SCALARS.items():
+            if k in ("released", "tethered") and k not in d:      # from before give_way
+                setattr(self, k, 0)
+                continue
             setattr(self, k, typ(d[k]))
         self.law = ContactLaw.model_validate_json(str(d["law"]))
         self.walls = Walls(**{f.name: type(f.default)(d[f"wall_{f.name}"])

@@ -14,6 +14,12 @@ are s = bs[b] .. bs[b+1]-1.  One time step is three parallel loops:
 3. `_kick` (bodies): gather slot forces of their spheres (own slots +, transposed slots -),
    wall forces, gravity, torques about the centre of mass; the second half-kick.
 
+Held spheres (the base, frozen bodies) are not integrated, but they are not out of reach:
+`advance` ends its chunk at the first step where the roller touches a held sphere or a moving
+sphere overlaps a held one by more than GIVE_WAY_OVERLAP of the smaller radius, so that the
+engine can let the held body give way (`Dem.give_way`) before the overlap grows.  A base sphere
+that gave way moves on a tether to its anchor (`_pull_tethers`, a spring-dashpot force).
+
 Integration is velocity Verlet for translation and, for angular momentum L in
 the world frame, a kick-rotate-kick scheme whose rotation is an implicit
 midpoint step of the quaternion (symmetric, norm-preserving).  Periodic in y
@@ -35,6 +41,9 @@ from .law.kinematics import FM, Partner, contact_kinematics, point_velocity
 
 # wall-slot indices
 W_SUB, W_ROLL = 0, 1
+#: a held sphere gives way when a moving sphere overlaps it by more than this fraction of the
+#: smaller radius (docs/dem.md "Held spheres give way"; the guard's limit is 0.5)
+GIVE_WAY_OVERLAP = 0.25
 
 #: the arrays the kernels work on, grouped.  A parallel kernel reads each field into a local
 #: at its top, one per statement: writes through a field read, or a tuple unpacked, inside a
@@ -42,6 +51,8 @@ W_SUB, W_ROLL = 0, 1
 Bodies = namedtuple("Bodies", "x v L q m Ip f t fixed active start isclump")
 Spheres = namedtuple("Spheres", "x v w vh wh rad spec body off arm invm invI f t x0")
 Pairs = namedtuple("Pairs", "start j hist tstart tslot f ti tj")
+#: the tethered spheres (Dem.give_way) and every sphere's tether: stiffness, damping, anchor
+Tethers = namedtuple("Tethers", "sphere k c anchor")
 WallState = namedtuple("WallState", "hist substrate roller roller_x0 roller_z roller_R roller_u "
                                     "roller_omega")
 #: the step's constants: time step, clock, gravity, periodic width, Verlet skin, the box a body
@@ -202,13 +213,14 @@ def _drift(setup, bodies, spheres):
 @njit(fastmath=FM)
 def _pair_slots(law, i, setup, active, spheres, pairs):
     """The contacts of sphere i's list slots, each written into its own slot; returns the
-    largest overlap ratio among them."""
+    largest overlap ratio among them, and among those with a held partner (inverse mass 0)."""
     sx, sv, sw, svh, swh, srad, sspec, sbody, _, _, sinvm, _, _, _, _ = spheres
     nstart, nj, hist, _, _, pf, pti, ptj = pairs
     ri = srad[i]
     xi0, xi1, xi2 = sx[i, 0], sx[i, 1], sx[i, 2]
     si = sspec[i]
     ovr = 0.0
+    hov = 0.0
     for k in range(nstart[i], nstart[i + 1]):
         j = nj[k]
         for c in range(3):
@@ -241,7 +253,9 @@ def _pair_slots(law, i, setup, active, spheres, pairs):
             ptj[k, 0], ptj[k, 1], ptj[k, 2] = f.tjx, f.tjy, f.tjz
             if delta > 0.0:
                 ovr = max(ovr, delta / min(ri, rj))
-    return ovr
+                if sinvm[i] == 0.0 or sinvm[j] == 0.0:
+                    hov = max(hov, delta / min(ri, rj))
+    return ovr, hov
 
 
 @njit(fastmath=FM)
@@ -291,20 +305,43 @@ def _walls(law, i, t, setup, spheres, walls):
     return ovr
 
 
+@njit(cache=True, fastmath=FM)
+def _pull_tethers(setup, spheres, tethers):
+    """Add to each tethered sphere's force its spring-dashpot to its anchor (after `_contacts`;
+    a loop of its own, over the few tethered spheres: in `_contacts` even a branch never taken
+    that writes the force halves the kernel's speed, measured)."""
+    sx, sv, sf = spheres.x, spheres.v, spheres.f
+    k, c, anchor = tethers.k, tethers.c, tethers.anchor
+    for i in tethers.sphere:
+        sf[i, 0] -= k[i] * (sx[i, 0] - anchor[i, 0]) + c[i] * sv[i, 0]
+        sf[i, 1] -= k[i] * minimum_image(sx[i, 1] - anchor[i, 1], setup.width) + c[i] * sv[i, 1]
+        sf[i, 2] -= k[i] * (sx[i, 2] - anchor[i, 2]) + c[i] * sv[i, 2]
+
+
 @njit(cache=True, parallel=True, fastmath=FM)
 def _contacts(law, t, setup, bodies, spheres, pairs, walls):
     """Every contact at time t: list slots, then walls, of every sphere; returns the largest
-    overlap ratio."""
+    overlap ratio, the largest with a held partner, and how many held spheres the roller
+    touches."""
     bfixed = bodies.fixed
     bactive = bodies.active
     sbody = spheres.body
+    sx = spheres.x
+    srad = spheres.rad
     sf = spheres.f
     st = spheres.t
     nstart = pairs.start
     pf = pairs.f
     pti = pairs.ti
     ptj = pairs.tj
+    roller_on = walls.roller
+    roller_x0 = walls.roller_x0
+    roller_u = walls.roller_u
+    roller_z = walls.roller_z
+    roller_R = walls.roller_R
     ovr = 0.0
+    hov = 0.0
+    touch = 0
     for i in prange(spheres.x.shape[0]):
         bi = sbody[i]
         if bactive[bi] == 0:      # removed (left the domain): its slots carry no force
@@ -314,13 +351,21 @@ def _contacts(law, t, setup, bodies, spheres, pairs, walls):
                     pti[k, c] = 0.0
                     ptj[k, c] = 0.0
             continue
-        ovr = max(ovr, _pair_slots(law, i, setup, bactive, spheres, pairs))
+        o, h = _pair_slots(law, i, setup, bactive, spheres, pairs)
+        ovr = max(ovr, o)
+        hov = max(hov, h)
         for c in range(3):
             sf[i, c] = 0.0
             st[i, c] = 0.0
         if bfixed[bi] == 0:
             ovr = max(ovr, _walls(law, i, t, setup, spheres, walls))
-    return ovr
+        elif roller_on:           # held: does the roller reach it?
+            ex = sx[i, 0] - (roller_x0 + roller_u * t)
+            ez = sx[i, 2] - roller_z
+            rr = roller_R + srad[i]
+            if ex * ex + ez * ez < rr * rr:
+                touch += 1
+    return ovr, hov, touch
 
 
 @njit(cache=True, parallel=True, fastmath=FM)
@@ -392,12 +437,14 @@ def _kick(setup, bodies, spheres, pairs):
 
 
 @njit(cache=True, fastmath=FM)
-def advance(nsteps, law, setup, bodies, spheres, pairs, walls):
+def advance(nsteps, law, setup, bodies, spheres, pairs, walls, tethers):
     """Advance up to nsteps with the contact law `law` (ContactLaw.token); stop early when a
-    sphere could move past skin/2 next step.
+    sphere could move past skin/2 next step, or when a held sphere must give way.
 
-    Returns (steps_done, max_overlap_ratio, n_lost_new, list_stale): list_stale says the
-    displacement trigger fired, so the list must be rebuilt before the next step.
+    Returns (steps_done, max_overlap_ratio, n_lost_new, list_stale, give_way): list_stale says
+    the displacement trigger fired, so the list must be rebuilt before the next step; give_way
+    that the roller touches a held sphere or a moving one overlaps it by more than
+    GIVE_WAY_OVERLAP (`Dem.give_way` releases it).
     """
     maxov = 0.0
     lost = 0
@@ -405,11 +452,14 @@ def advance(nsteps, law, setup, bodies, spheres, pairs, walls):
         t = setup.t0 + step * setup.dt
         disp, gone = _drift(setup, bodies, spheres)
         lost += gone
-        maxov = max(maxov, _contacts(law, t + setup.dt, setup, bodies, spheres, pairs, walls))
+        ov, held_ov, touch = _contacts(law, t + setup.dt, setup, bodies, spheres, pairs, walls)
+        maxov = max(maxov, ov)
+        _pull_tethers(setup, spheres, tethers)
         _kick(setup, bodies, spheres, pairs)
-        if disp > 0.5 * setup.skin:
-            return step + 1, maxov, lost, True
-    return nsteps, maxov, lost, False
+        give = touch > 0 or held_ov > GIVE_WAY_OVERLAP
+        if disp > 0.5 * setup.skin or give:
+            return step + 1, maxov, lost, disp > 0.5 * setup.skin, give
+    return nsteps, maxov, lost, False, False
 
 
 @njit(cache=True, parallel=True)

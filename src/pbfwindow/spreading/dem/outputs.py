@@ -11,7 +11,7 @@ from ...errors import InputError
 from ...io import atomic_path, load_npz, write_text
 from ...particles import ParticleState
 from .case import SpreadCase
-from .engine import BASE, Dem
+from .engine import Dem
 
 
 def layer_state(setup, complete: bool, meta: dict | None = None) -> ParticleState:
@@ -30,7 +30,7 @@ def layer_state(setup, complete: bool, meta: dict | None = None) -> ParticleStat
     cid = np.empty(e.n_spheres, np.int64)
     cid[e.order] = e.scid
     fix = np.empty(e.n_spheres, bool)
-    fix[e.order] = e.bfixed[e.sbody] == BASE
+    fix[e.order] = e.base_bodies()[e.sbody]
     c = setup.case
     m = {"time_step_s": setup.dt, "roller_x_m": e.walls.roller_x0_m + e.walls.speed_m_s * e.time_s,
          "roller_z_m": setup.roller_z, "roller_radius_m": c.roller_radius_m,

@@ -14,7 +14,7 @@ from ...io import check_out_dir, claim_out_dir, inside, read_json, run_scope, wr
 from ...particles import ParticleState
 from .actions import Checkpointer, Feeder, Freezer, Progress, RollerMotion, Snapshots, run_pass
 from .case import SpreadCase
-from .engine import BASE, FROZEN
+from .engine import FROZEN
 from .outputs import case_hash, layer_state, read_checkpoint
 from .params import load_dem
 from .scenario import Setup, build_setup, check_cost, phase_steps
@@ -149,7 +149,7 @@ def _spread_pass(case: SpreadCase, out_dir, *, resume: bool = False, overwrite: 
 def run_summary(setup: Setup, case: SpreadCase, phases: tuple[int, int, int], wall: float, complete: bool) -> dict:
     """summary.json of a pass: counts, steps, time step, wall time, throughput, the case."""
     eng = setup.engine
-    moving = (eng.bfixed != BASE)
+    moving = ~eng.base_bodies()
     n_settle, n_spread, n_final = phases
     try:
         threads = numba.get_num_threads()
@@ -157,7 +157,7 @@ def run_summary(setup: Setup, case: SpreadCase, phases: tuple[int, int, int], wa
         threads = 1
     return {
         "particles": int(np.count_nonzero(moving)),
-        "spheres": int(np.count_nonzero(eng.bfixed[eng.sbody] != BASE)),
+        "spheres": int(np.count_nonzero(moving[eng.sbody])),
         "base_particles": int(np.count_nonzero(~moving)),
         "clumps": int(np.count_nonzero(eng.bisclump & moving)),
         "steps": int(eng.steps),
@@ -170,6 +170,8 @@ def run_summary(setup: Setup, case: SpreadCase, phases: tuple[int, int, int], wa
         "moving_sphere_steps": int(eng.sphere_steps),
         "frozen_at_end": int(np.count_nonzero(eng.bfixed[eng.sbody] == FROZEN)),
         "particles_lost": int(eng.lost),
+        "held_released": int(eng.released),
+        "base_tethered": int(eng.tethered),
         "neighbour_rebuilds": int(eng.rebuilds),
         "complete": bool(complete),
         "base_top_m": setup.base_top,

@@ -122,6 +122,13 @@ class ContactLaw(BaseModel):
                 vals[name] = v
         return np.array([vals[c] for c in self.columns])
 
+    def normal_stiffness(self, par_row: np.ndarray, delta: float, R: float) -> float:
+        """The normal stiffness S_n of one contact (pair-table row par_row) at overlap delta and
+        effective radius R, as the damping sees it (from Python: no compile)."""
+        nm, co = self.model("normal"), self.model("cohesion")
+        a = (co.radius or nm.radius).py_func(par_row, self.coefficient_columns("cohesion"), delta, R)
+        return float(nm.stiffness.py_func(par_row, self.coefficient_columns("normal"), a, delta, R))
+
     def pulloff_reach(self, par: np.ndarray, r_max: float) -> float:
         """Largest |pull-off overlap| over the pair table for radii <= r_max: how far beyond touch
         a contact can last (the neighbour list must reach that far)."""
