@@ -147,10 +147,13 @@ def spread_retrying(case: dict, run_dir, engine: SpreadEngine = BuiltinEngine(),
     """One case on `engine` (resumed where its folder holds a checkpoint), retried on a
     blow-up (a particle wedged between roller and base at too coarse a step) from scratch at
     half the time step, in run_dir_dt2, _dt4, ..., BLOWUP_RETRIES times; then PointFailed,
-    saying what happened at each step tried (at once for a run that failed otherwise).
-    progress_file: where the run's progress is written as it goes (RunProgress shows it),
-    removed when the run ends.  Returns (result, the case that ran, its folder, retries)."""
-    errors = []
+    saying what happened at each step tried (at once for a run that failed otherwise).  A
+    retry that trips again within a sphere diameter (the run's largest) of the roller position
+    where the coarser step tripped is a jam, not a time-step problem: a finer step would only
+    repeat it, so the ladder stops there (`is_repeat`).  progress_file: where the run's
+    progress is written as it goes (RunProgress shows it), removed when the run ends.
+    Returns (result, the case that ran, its folder, retries)."""
+    errors, last = [], None
     for attempt in range(BLOWUP_RETRIES + 1):
         c = dict(case)
         c["time_step_safety"] = c.get("time_step_safety", SpreadCase.model_fields["time_step_safety"].default) \
@@ -162,6 +165,12 @@ def spread_retrying(case: dict, run_dir, engine: SpreadEngine = BuiltinEngine(),
             return engine.run(ran, folder, resume=True, overwrite=True, progress=report), ran, folder, attempt
         except BlowUpError as exc:
             errors.append(f"at {ran.time_step_safety:g} x the Rayleigh step, {exc.allowed}")
+            if last is not None and is_repeat(last, exc):
+                raise PointFailed(f"jammed: the run tripped at the same roller position "
+                                  f"(x = {exc.roller_x_m * 1e3:.4g} mm) at half the step, so a finer step would "
+                                  "repeat it (a particle wedged by the roller, not a time-step problem): "
+                                  + "; ".join(errors)) from None
+            last = exc
         except RunFailed as exc:
             raise PointFailed(str(exc)) from None
         finally:
@@ -249,6 +258,14 @@ def run_label(case: dict) -> str:
     """A run as the console and the report name it: 'u 0.4 m/s, t 0.10 mm, seed 0'."""
     return (f"u {case['speed_m_s']:g} m/s, t {case['layer_thickness_m'] * 1e3:.2f} mm, "
             f"seed {case['seed']}")
+
+
+def is_repeat(before: BlowUpError, now: BlowUpError) -> bool:
+    """Whether two blow-ups of one case happened at one roller position: within the diameter of
+    the run's largest sphere (a wedged particle trips where the roller meets it, whatever the step)."""
+    if before.roller_x_m is None or now.roller_x_m is None:
+        return False
+    return abs(now.roller_x_m - before.roller_x_m) < max(before.diameter_m, now.diameter_m)
 
 
 def as_layer_region(region: LayerRegion | dict | None) -> LayerRegion:
