@@ -20,7 +20,8 @@ def _case(coarse_material, tiny_case, criteria, **sinter):
 
 
 def test_study_end_to_end(tmp_path, coarse_material, tiny_case, loose_criteria):
-    study = run_study(_case(coarse_material, tiny_case, loose_criteria), tmp_path, scheduler=None, progress=False)
+    study = run_study(_case(coarse_material, tiny_case, loose_criteria, reference="tap"), tmp_path, scheduler=None,
+                      progress=False)
     assert study["layer_thickness_mm"] == pytest.approx(0.15)
     pf = study["packing_fraction"]
     assert 0 < pf < 1
@@ -47,8 +48,8 @@ def test_study_end_to_end(tmp_path, coarse_material, tiny_case, loose_criteria):
     assert study["sintering"]["measured"]["porosity"] > study["sintering"]["tap"]["porosity"]
     assert windows["measured"]["energy_density_min_J_mm2"] < windows["tap"]["energy_density_min_J_mm2"]
     assert windows["measured"]["energy_density_max_J_mm2"] < windows["tap"]["energy_density_max_J_mm2"]
-    # the hand-off is on absolute terms: against the measured tap density, the basis of the optics'
-    # phi_ref, so the relative porosity is the layer's own 1 - rho_layer / rho_solid
+    # reference = "tap": the hand-off is on absolute terms, against the measured tap density, the
+    # basis of the optics' phi_ref, so the relative porosity is the layer's own 1 - rho_layer / rho_solid
     ho = study["handoff"]
     assert ho["reference_density_kg_m3"] == pytest.approx(415.7) and "tap density" in ho["reference_density_source"]
     assert study["sintering"]["relative"]["porosity"] == pytest.approx(1 - pf, abs=2e-3)
@@ -64,11 +65,16 @@ def test_study_hand_off_against_the_dem_cup_is_an_option(tmp_path, coarse_materi
 
 
 def test_reference_density_of_the_hand_off(fake_bulk_density):
-    """rho_ref: the case's value; else the tap density (default); with reference = "dem_cup", stage 1's
-    rho_bulk,DEM (simulated or given), else the tap density."""
+    """rho_ref: the case's value; else with reference = "tap" the tap density; with "dem_cup" stage
+    1's rho_bulk,DEM (simulated or given), else the tap density; "auto" (default) is "tap" for a
+    calibrated powder and "dem_cup" for the published one."""
     from pbfwindow.study.study import reference_density
     bulk = fake_bulk_density("peek", 0)
-    assert reference_density(StudyCase.build({}), bulk, 1300.0) == (None, None)   # default: the tap density
+    assert reference_density(StudyCase.build({"sintering": {"reference": "tap"}}), bulk, 1300.0) == (None, None)
+    # default on the published powder: its own cup; on a calibrated one: the tap density
+    assert reference_density(StudyCase.build({}), bulk, 1300.0)[0] == pytest.approx(bulk.density_kg_m3)
+    calibrated = StudyCase.build({"spreading": {"powder_calibration": "powder_calibration.json"}})
+    assert reference_density(calibrated, bulk, 1300.0) == (None, None)
     cup = {"sintering": {"reference": "dem_cup"}}
     simulated = StudyCase.build(cup)
     assert reference_density(simulated, bulk, 1300.0)[0] == pytest.approx(bulk.density_kg_m3)
@@ -142,7 +148,7 @@ def test_example_case_is_valid():
 
 def test_study_heterogeneous_layers_side_by_side(tmp_path, coarse_material, tiny_case, loose_criteria):
     """--heterogeneous: the optimal and the least dense spread layers are mapped and swept too."""
-    case = _case(coarse_material, tiny_case, loose_criteria, heterogeneous=True, porosity="relative")
+    case = _case(coarse_material, tiny_case, loose_criteria, heterogeneous=True, porosity="relative", reference="tap")
     study = run_study(case, tmp_path, scheduler=None, progress=False)
     het = study["heterogeneous"]
     assert set(het) <= {"optimal", "poor"} and "optimal" in het

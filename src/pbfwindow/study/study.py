@@ -93,12 +93,14 @@ class SinteringSection(BaseModel):
     # measured: the layer's own porosity; tap: the tap-density porosity; both: relative and
     # measured side by side; all: the three
     porosity: Literal["relative", "measured", "tap", "both", "all"] = "relative"
-    # rho_ref of the hand-off: "tap" (default), the measured tap density, so the layer goes to stage 2
-    # on absolute terms, porosity 1 - rho_layer / rho_solid, the basis of the optics' phi_ref (the DEM
-    # powder is calibrated on the tap density, spreading.powder_calibration); "dem_cup": stage 1's
-    # simulated cup rho_bulk,DEM (the layer relative to the DEM powder's own bulk, for a powder that
-    # is not calibrated); reference_density_kg_m3, when given, wins
-    reference: Literal["tap", "dem_cup"] = "tap"
+    # rho_ref of the hand-off: "tap", the measured tap density, so the layer goes to stage 2 on
+    # absolute terms, porosity 1 - rho_layer / rho_solid, the basis of the optics' phi_ref: right
+    # for a powder calibrated on the tap density (spreading.powder_calibration); "dem_cup": stage
+    # 1's simulated cup rho_bulk,DEM (the layer relative to the DEM powder's own bulk, for a powder
+    # that is not calibrated: the published one packs 1.3-1.7x the tap density); "auto" (default):
+    # "tap" when [spreading] powder_calibration is set, else "dem_cup".
+    # reference_density_kg_m3, when given, wins
+    reference: Literal["auto", "tap", "dem_cup"] = "auto"
     reference_density_kg_m3: Number(gt=0, le=2.0e4, optional=True) = None
     reference_density_source: Optional[str] = None
     # when the optimal layer has no contour or interior point, try the other acceptable layers
@@ -271,11 +273,19 @@ BULK_DEM_SOURCE = ("rho_bulk,DEM, the poured-cup bulk density of the study's own
                    "(spreading.bulk_density), standing for the powder the optics were calibrated on")
 
 
+def resolved_reference(case: StudyCase) -> str:
+    """[sintering] reference with "auto" resolved: "tap" for a calibrated powder, else "dem_cup"."""
+    ref = case.sintering.reference
+    if ref == "auto":
+        return "tap" if case.spreading.powder_calibration else "dem_cup"
+    return ref
+
+
 def reference_density(case: StudyCase, bulk: BulkDensityResult | None,
                       solid_density_kg_m3: float) -> tuple[float | None, str | None]:
-    """rho_ref of the hand-off and where it comes from: the case's value; else, with reference =
-    "dem_cup", stage 1's rho_bulk,DEM (simulated or given); else (None, None): the tap density
-    (coupling.handoff), the default.
+    """rho_ref of the hand-off and where it comes from: the case's value; else, with reference
+    "dem_cup" (or "auto" on an uncalibrated powder), stage 1's rho_bulk,DEM (simulated or given);
+    else (None, None): the tap density (coupling.handoff).
 
     The layer is handed over as packing x stage 2's solid density, so a simulated cup is taken
     on the same basis, its packing x that density: a blend's cup weighs its fibres at their
@@ -284,7 +294,7 @@ def reference_density(case: StudyCase, bulk: BulkDensityResult | None,
     sec, sp = case.sintering, case.spreading
     if sec.reference_density_kg_m3 is not None:
         return sec.reference_density_kg_m3, sec.reference_density_source
-    if sec.reference == "tap":
+    if resolved_reference(case) == "tap":
         return None, None
     if bulk is not None:
         return bulk.packing_fraction * solid_density_kg_m3, (

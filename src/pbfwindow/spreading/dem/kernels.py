@@ -10,7 +10,8 @@ are s = bs[b] .. bs[b+1]-1.  One time step is three parallel loops:
    v_t dt is then exactly the surface displacement of the step, second order);
 2. `_contacts` (spheres i): over the half neighbour list (j > i), one contact per list
    slot, its force written into that slot only (race-free; history kept per slot), then
-   the wall contacts of i; each through the case's contact law (`law.compose.evaluate`);
+   the wall contacts of i; each through the case's contact law (`law.compose.evaluate`),
+   in parallel blocks of spheres, each a serial loop (`_contacts_of`, see CONTACT_BLOCK);
 3. `_kick` (bodies): gather slot forces of their spheres (own slots +, transposed slots -),
    wall forces, gravity, torques about the centre of mass; the second half-kick.
 
@@ -37,7 +38,7 @@ from numba import njit, prange
 from ...periodic import minimum_image, wrap
 from .law import ACTIVE
 from .law.compose import evaluate
-from .law.kinematics import FM, Partner, contact_kinematics, point_velocity
+from .law.kinematics import FM, Partner, contact_kinematics, own_state, point_velocity
 
 # wall-slot indices
 W_SUB, W_ROLL = 0, 1
@@ -211,99 +212,31 @@ def _drift(setup, bodies, spheres):
     return disp, lost
 
 
-@njit(fastmath=FM)
-def _pair_slots(law, i, setup, active, spheres, pairs):
-    """The contacts of sphere i's list slots, each written into its own slot; returns the
-    largest overlap ratio among them, and among those with a held partner (inverse mass 0)."""
-    sx, sv, sw, svh, swh, srad, sspec, sbody, _, _, sinvm, _, _, _, _ = spheres
-    nstart, nj, hist, _, _, pf, pti, ptj = pairs
-    ri = srad[i]
-    xi0, xi1, xi2 = sx[i, 0], sx[i, 1], sx[i, 2]
-    si = sspec[i]
-    ovr = 0.0
-    hov = 0.0
-    for k in range(nstart[i], nstart[i + 1]):
-        j = nj[k]
-        for c in range(3):
-            pf[k, c] = 0.0
-            pti[k, c] = 0.0
-            ptj[k, c] = 0.0
-        if active[sbody[j]] == 0:
-            continue
-        rj = srad[j]
-        dx = xi0 - sx[j, 0]
-        dy = minimum_image(xi1 - sx[j, 1], setup.width)
-        dz = xi2 - sx[j, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        rs = ri + rj
-        if hist[k, ACTIVE] == 0.0 and d2 >= rs * rs:
-            continue
-        d = math.sqrt(d2)
-        nx, ny, nz = dx / d, dy / d, dz / d
-        delta = rs - d
-        lj = rj - 0.5 * delta
-        ux, uy, uz = point_velocity(sv, sw, j, lj * nx, lj * ny, lj * nz)
-        hx, hy, hz = point_velocity(svh, swh, j, lj * nx, lj * ny, lj * nz)
-        partner = Partner(lj, ri * rj / rs, 1.0 / (sinvm[i] + sinvm[j]), spheres.invI[j], ux, uy, uz,
-                          hx, hy, hz, sw[j, 0], sw[j, 1], sw[j, 2])
-        kin = contact_kinematics(spheres, i, (nx, ny, nz), delta, partner, setup.dt)
-        f = evaluate(law, kin, setup.par[si, sspec[j]], hist[k])
-        if f.touching:
-            pf[k, 0], pf[k, 1], pf[k, 2] = f.fx, f.fy, f.fz
-            pti[k, 0], pti[k, 1], pti[k, 2] = f.tix, f.tiy, f.tiz
-            ptj[k, 0], ptj[k, 1], ptj[k, 2] = f.tjx, f.tjy, f.tjz
-            if delta > 0.0:
-                ovr = max(ovr, delta / min(ri, rj))
-                if sinvm[i] == 0.0 or sinvm[j] == 0.0:
-                    hov = max(hov, delta / min(ri, rj))
-    return ovr, hov
-
-
-@njit(fastmath=FM)
-def _wall_contact(law, i, kin, par, h, spheres):
-    """Add one wall contact's force and torque to sphere i; returns its overlap ratio."""
-    f = evaluate(law, kin, par, h)
-    if not f.touching:
-        return 0.0
-    sf, st = spheres.f, spheres.t
+@njit(inline="always", fastmath=FM)
+def _add_force(sf, st, i, f):
+    """Add a contact's force and torque on i to sphere i's sums."""
     sf[i, 0] += f.fx
     sf[i, 1] += f.fy
     sf[i, 2] += f.fz
     st[i, 0] += f.tix
     st[i, 1] += f.tiy
     st[i, 2] += f.tiz
-    return max(kin.delta, 0.0) / spheres.rad[i]
 
 
-@njit(fastmath=FM)
-def _walls(law, i, t, setup, spheres, walls):
-    """The substrate (z = 0, n = +z, at rest) and the roller (axis along y at x(t), z; surface
-    velocity u e_x + Omega x R n, Omega = (0, -omega, 0)) on sphere i; returns the largest
-    overlap ratio."""
-    whist, substrate_on, roller_on, roller_x0, roller_z, roller_R, roller_u, roller_omega = walls
-    sx, srad, sinvm = spheres.x, spheres.rad, spheres.invm
-    ri = srad[i]
-    pw = setup.par[spheres.spec[i], setup.par.shape[0] - 1]
-    ovr = 0.0
-    if substrate_on:
-        delta = ri - sx[i, 2]
-        if delta > 0.0 or whist[i, W_SUB, ACTIVE] != 0.0:
-            floor = Partner(0.0, ri, 1.0 / sinvm[i], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            kin = contact_kinematics(spheres, i, (0.0, 0.0, 1.0), delta, floor, setup.dt)
-            ovr = max(ovr, _wall_contact(law, i, kin, pw, whist[i, W_SUB], spheres))
-    if roller_on:
-        ex = sx[i, 0] - (roller_x0 + roller_u * t)
-        ez = sx[i, 2] - roller_z
-        d = math.sqrt(ex * ex + ez * ez)
-        delta = roller_R + ri - d
-        if delta > 0.0 or whist[i, W_ROLL, ACTIVE] != 0.0:
-            nx, nz = ex / d, ez / d
-            ux, uz = roller_u - roller_omega * roller_R * nz, roller_omega * roller_R * nx
-            roller = Partner(roller_R, ri * roller_R / (ri + roller_R), 1.0 / sinvm[i], 0.0, ux, 0.0, uz,
-                             ux, 0.0, uz, 0.0, -roller_omega, 0.0)
-            kin = contact_kinematics(spheres, i, (nx, 0.0, nz), delta, roller, setup.dt)
-            ovr = max(ovr, _wall_contact(law, i, kin, pw, whist[i, W_ROLL], spheres))
-    return ovr
+@njit(inline="always", fastmath=FM)
+def _slot_force(pf, pti, ptj, k, f):
+    """Write one pair contact's force and torques into its slot k."""
+    pf[k, 0], pf[k, 1], pf[k, 2] = f.fx, f.fy, f.fz
+    pti[k, 0], pti[k, 1], pti[k, 2] = f.tix, f.tiy, f.tiz
+    ptj[k, 0], ptj[k, 1], ptj[k, 2] = f.tjx, f.tjy, f.tjz
+
+
+@njit(inline="always", fastmath=FM)
+def _clear_slot(pf, pti, ptj, k):
+    for c in range(3):
+        pf[k, c] = 0.0
+        pti[k, c] = 0.0
+        ptj[k, c] = 0.0
 
 
 @njit(cache=True, fastmath=FM)
@@ -319,54 +252,153 @@ def _pull_tethers(setup, spheres, tethers):
         sf[i, 2] -= k[i] * (sx[i, 2] - anchor[i, 2]) + c[i] * sv[i, 2]
 
 
-@njit(cache=True, parallel=True, fastmath=FM)
-def _contacts(law, t, setup, bodies, spheres, pairs, walls):
-    """Every contact at time t: list slots, then walls, of every sphere; returns the largest
-    overlap ratio, the largest with a held partner, and how many held spheres the roller
-    touches."""
+#: spheres per task of `_contacts`: the parallel loop runs over blocks of this many, each a
+#: serial loop (`_contacts_of`).  Why the loop is one function that reads every array once, at
+#: its top: numba counts references on each array read out of a tuple, and passes a tuple of
+#: arrays to a function that is not inlined by value, ~30 arrays per call; done per sphere (and
+#: inlining into a parallel loop loses writes in numba 0.68) that made the step 4x slower than
+#: the fused kernel of a7d12e5 (measured, benchmarks/bench_dem.py).
+CONTACT_BLOCK = 64
+
+
+@njit(fastmath=FM)
+def _contacts_of(law, span, t, setup, bodies, spheres, pairs, walls):
+    """The contacts of spheres span[0] .. span[1]-1: list slots (each written into its own
+    slot), then the substrate (z = 0, n = +z, at rest) and the roller (axis along y at x(t), z;
+    surface velocity u e_x + Omega x R n, Omega = (0, -omega, 0)).  Returns the largest overlap
+    ratio, the largest with a held partner (inverse mass 0), and how many held spheres the
+    roller touches."""
     bfixed = bodies.fixed
     bactive = bodies.active
-    sbody = spheres.body
     sx = spheres.x
+    sv = spheres.v
+    sw = spheres.w
+    svh = spheres.vh
+    swh = spheres.wh
     srad = spheres.rad
+    sspec = spheres.spec
+    sbody = spheres.body
+    sinvm = spheres.invm
+    sinvI = spheres.invI
     sf = spheres.f
     st = spheres.t
     nstart = pairs.start
+    nj = pairs.j
+    hist = pairs.hist
     pf = pairs.f
     pti = pairs.ti
     ptj = pairs.tj
+    par = setup.par
+    width = setup.width
+    dt = setup.dt
+    wall = par.shape[0] - 1
+    whist = walls.hist
+    substrate_on = walls.substrate
     roller_on = walls.roller
-    roller_x0 = walls.roller_x0
-    roller_u = walls.roller_u
+    roller_x = walls.roller_x0 + walls.roller_u * t
     roller_z = walls.roller_z
     roller_R = walls.roller_R
+    roller_u = walls.roller_u
+    roller_omega = walls.roller_omega
     ovr = 0.0
     hov = 0.0
     touch = 0
-    for i in prange(spheres.x.shape[0]):
+    for i in range(span[0], span[1]):
         bi = sbody[i]
         if bactive[bi] == 0:      # removed (left the domain): its slots carry no force
             for k in range(nstart[i], nstart[i + 1]):
-                for c in range(3):
-                    pf[k, c] = 0.0
-                    pti[k, c] = 0.0
-                    ptj[k, c] = 0.0
+                _clear_slot(pf, pti, ptj, k)
             continue
-        o, h = _pair_slots(law, i, setup, bactive, spheres, pairs)
-        ovr = max(ovr, o)
-        hov = max(hov, h)
+        own = own_state(sv, sw, svh, swh, srad, sinvI, i)
+        ri = srad[i]
+        xi0, xi1, xi2 = sx[i, 0], sx[i, 1], sx[i, 2]
+        si = sspec[i]
+        for k in range(nstart[i], nstart[i + 1]):
+            j = nj[k]
+            _clear_slot(pf, pti, ptj, k)
+            if bactive[sbody[j]] == 0:
+                continue
+            rj = srad[j]
+            dx = xi0 - sx[j, 0]
+            dy = minimum_image(xi1 - sx[j, 1], width)
+            dz = xi2 - sx[j, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            rs = ri + rj
+            if hist[k, ACTIVE] == 0.0 and d2 >= rs * rs:
+                continue
+            d = math.sqrt(d2)
+            nx, ny, nz = dx / d, dy / d, dz / d
+            delta = rs - d
+            lj = rj - 0.5 * delta
+            ux, uy, uz = point_velocity(sv, sw, j, lj * nx, lj * ny, lj * nz)
+            hx, hy, hz = point_velocity(svh, swh, j, lj * nx, lj * ny, lj * nz)
+            partner = Partner(lj, ri * rj / rs, 1.0 / (sinvm[i] + sinvm[j]), sinvI[j], ux, uy, uz,
+                              hx, hy, hz, sw[j, 0], sw[j, 1], sw[j, 2])
+            f = evaluate(law, contact_kinematics(own, (nx, ny, nz), delta, partner, dt), par[si, sspec[j]],
+                         hist[k])
+            if f.touching:
+                _slot_force(pf, pti, ptj, k, f)
+                if delta > 0.0:
+                    ovr = max(ovr, delta / min(ri, rj))
+                    if sinvm[i] == 0.0 or sinvm[j] == 0.0:
+                        hov = max(hov, delta / min(ri, rj))
         for c in range(3):
             sf[i, c] = 0.0
             st[i, c] = 0.0
-        if bfixed[bi] == 0:
-            ovr = max(ovr, _walls(law, i, t, setup, spheres, walls))
-        elif roller_on:           # held: does the roller reach it?
-            ex = sx[i, 0] - (roller_x0 + roller_u * t)
-            ez = sx[i, 2] - roller_z
-            rr = roller_R + srad[i]
-            if ex * ex + ez * ez < rr * rr:
-                touch += 1
+        if bfixed[bi] != 0:       # held: no wall contact, but does the roller reach it?
+            if roller_on:
+                ex = xi0 - roller_x
+                ez = xi2 - roller_z
+                rr = roller_R + ri
+                if ex * ex + ez * ez < rr * rr:
+                    touch += 1
+            continue
+        if substrate_on:
+            delta = ri - xi2
+            if delta > 0.0 or whist[i, W_SUB, ACTIVE] != 0.0:
+                floor = Partner(0.0, ri, 1.0 / sinvm[i], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                kin = contact_kinematics(own, (0.0, 0.0, 1.0), delta, floor, dt)
+                f = evaluate(law, kin, par[si, wall], whist[i, W_SUB])
+                if f.touching:
+                    _add_force(sf, st, i, f)
+                    ovr = max(ovr, max(kin.delta, 0.0) / ri)
+        if roller_on:
+            ex = xi0 - roller_x
+            ez = xi2 - roller_z
+            d = math.sqrt(ex * ex + ez * ez)
+            delta = roller_R + ri - d
+            if delta > 0.0 or whist[i, W_ROLL, ACTIVE] != 0.0:
+                nx, nz = ex / d, ez / d
+                ux, uz = roller_u - roller_omega * roller_R * nz, roller_omega * roller_R * nx
+                roller = Partner(roller_R, ri * roller_R / (ri + roller_R), 1.0 / sinvm[i], 0.0, ux, 0.0, uz,
+                                 ux, 0.0, uz, 0.0, -roller_omega, 0.0)
+                kin = contact_kinematics(own, (nx, 0.0, nz), delta, roller, dt)
+                f = evaluate(law, kin, par[si, wall], whist[i, W_ROLL])
+                if f.touching:
+                    _add_force(sf, st, i, f)
+                    ovr = max(ovr, max(kin.delta, 0.0) / ri)
     return ovr, hov, touch
+
+
+@njit(cache=True, parallel=True, fastmath=FM)
+def _contacts(law, t, setup, bodies, spheres, pairs, walls):
+    """Every contact at time t, in blocks of CONTACT_BLOCK spheres (`_contacts_of`); returns
+    the largest overlap ratio, the largest with a held partner, and how many held spheres the
+    roller touches."""
+    n = spheres.x.shape[0]
+    blocks = (n + CONTACT_BLOCK - 1) // CONTACT_BLOCK
+    ovr = np.zeros(blocks)
+    hov = np.zeros(blocks)
+    touch = np.zeros(blocks, np.int64)
+    for b in prange(blocks):
+        span = (b * CONTACT_BLOCK, min(n, (b + 1) * CONTACT_BLOCK))
+        o, h, c = _contacts_of(law, span, t, setup, bodies, spheres, pairs, walls)
+        ovr[b] = o
+        hov[b] = h
+        touch[b] = c
+    if blocks == 0:
+        return 0.0, 0.0, 0
+    return ovr.max(), hov.max(), touch.sum()
 
 
 @njit(cache=True, parallel=True, fastmath=FM)
