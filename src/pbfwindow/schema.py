@@ -110,30 +110,27 @@ def check_layer_thickness_mm(field: str, value) -> float:
 def arg_number(*, gt=None, ge=None, lt=None, le=None):
     """An argparse `type` for a number flag with the same rule as `Number` (finite, within bounds):
     a bad value is argparse's one-line error (exit 2) naming the flag, the value and the range."""
-    check = _number_check(gt, ge, lt, le, None)
-
-    def parse(text: str) -> float:
-        try:
-            return check(text)
-        except PydanticCustomError as exc:
-            raise argparse.ArgumentTypeError(f"{text!r} is invalid: {exc.message()}") from None
-
-    parse.__name__ = "number"
-    return parse
+    return _number_parser(_number_check(gt, ge, lt, le, None), "number")
 
 
 def arg_layer_thickness_mm():
     """The argparse `type` of a --...thickness-mm flag: the one layer-thickness range, in mm (the
     flag's unit, so that a refusal speaks it)."""
-    check = _number_check(0.0, None, None, LAYER_THICKNESS_MAX_M * 1e3, None)
+    return _number_parser(_number_check(0.0, None, None, LAYER_THICKNESS_MAX_M * 1e3, None), "layer thickness",
+                          " (a layer thickness, in mm)")
+
+
+def _number_parser(check, name: str, what: str = ""):
+    """An argparse `type` from a Number check: a refusal is one line naming the value and the
+    range (and `what` the flag is)."""
 
     def parse(text: str) -> float:
         try:
             return check(text)
         except PydanticCustomError as exc:
-            raise argparse.ArgumentTypeError(f"{text!r} is invalid: {exc.message()} (a layer thickness, in mm)") from None
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid: {exc.message()}{what}") from None
 
-    parse.__name__ = "layer thickness"
+    parse.__name__ = name
     return parse
 
 
